@@ -1,0 +1,39 @@
+"""morphgym: MuJoCo environments whose robot is generated from a morphology vector."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+# The GL backend must be chosen before mujoco is imported; EGL renders headless on Linux.
+if sys.platform.startswith("linux") and "MUJOCO_GL" not in os.environ:
+    os.environ["MUJOCO_GL"] = "egl"
+
+from morphgym.constants import BASE_LENGTHS, DELTA_RANGES, LINKS
+from morphgym.errors import (
+    ActionError,
+    EnvConfigError,
+    MorphgymError,
+    MorphologyError,
+)
+from morphgym.mjcf import TASKS, build_mjcf, build_model, mjcf_sha1
+from morphgym.morphology import Morphology
+from morphgym.registration import ENV_IDS, register_envs
+
+register_envs()
+
+__all__ = [
+    "BASE_LENGTHS",
+    "DELTA_RANGES",
+    "ENV_IDS",
+    "LINKS",
+    "TASKS",
+    "ActionError",
+    "EnvConfigError",
+    "MorphgymError",
+    "Morphology",
+    "MorphologyError",
+    "build_mjcf",
+    "build_model",
+    "mjcf_sha1",
+]

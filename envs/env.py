@@ -1,0 +1,332 @@
+"""``MorphEnv``: the gymnasium environment shared by the four tasks."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from morphgym import constants as C
+from morphgym.controller import IKController
+from morphgym.errors import ActionError, EnvConfigError
+from morphgym.mjcf import TASKS, build_model
+from morphgym.morphology import MorphLike, Morphology
+from morphgym.scene import Scene
+from morphgym.spatial import shorten_rotation, yaw_quat
+from morphgym.tasks import TASK_CLASSES
+
+PRIVILEGED_KEYS: tuple[str, ...] = ("joints", "ee", "ee_goal", "object", "contact", "cabinet")
+PRIVILEGED_SIZES: dict[str, int] = {
+    "joints": 8,
+    "ee": 9,
+    "ee_goal": 7,
+    "object": 7,
+    "contact": 2,
+    "cabinet": 2,
+}
+ACTION_LOW = np.array([-C.MAX_TRANSLATION_STEP] * 3 + [-1.0] * 4 + [0.0], dtype=np.float32)
+ACTION_HIGH = np.array([C.MAX_TRANSLATION_STEP] * 3 + [1.0] * 4 + [1.0], dtype=np.float32)
+IMAGE_SIZE_RANGE = (16, 1024)  # [px]
+_SETTLE_STEPS = 60  # physics steps after a reset so that contacts and the servos settle
+
+
+def _unit(n: int) -> spaces.Box:
+    return spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float32)
+
+
+class MorphEnv(gym.Env):
+    """A robot of any morphology doing one of the paper's tasks, seen from its own head camera.
+
+    Registered as ``MorphReach-v0``, ``MorphPick-v0``, ``MorphPlace-v0`` and ``MorphClose-v0``
+    (200-step limit, 20 Hz control, 25 physics steps of 2 ms per env step).
+
+    **Keyword arguments** of ``gymnasium.make``:
+
+    - ``morph``: ``None`` (human-expert design), a :class:`~morphgym.Morphology`, 7 deltas in link
+      order, a dict by link name, or ``"random"`` (a new design drawn at every reset from the env's
+      seeded generator). ``reset(options={"morph": m})`` switches design for that and later resets.
+    - ``image_size``: side of the square onboard image [px], 16–1024 (default 150, as the paper).
+    - ``render_mode``: ``None`` or ``"rgb_array"`` (the external camera ``overview``, 480×640).
+
+    **Observation** (``Dict``): ``image`` uint8 (S, S, 3) from camera ``onboard``; ``goal`` (7,) the
+    reach goal pose (xyz [m], quat wxyz), zeros for other tasks; ``task`` (4,) one-hot over
+    ``reach, pick, place, close``; ``morph`` (7,) deltas [m]; ``privileged``, a ``Dict`` of the
+    simulator's ground truth: ``joints`` (8: arm joints [rad], gripper aperture [m]), ``ee`` (9:
+    position, quat wxyz, two finger positions [m]), ``ee_goal`` (7: the task's target ee pose),
+    ``object`` (7: position, quat wxyz), ``contact`` (2: finger–object contact flag, ee–object
+    distance [m]), ``cabinet`` (2: door opening of the left and right cabinet [rad], 0 closed).
+
+    **Action** (Box (8,)): ``dx, dy, dz`` ee displacement in the world frame, each within ±0.04 m;
+    a delta-rotation quaternion ``qw, qx, qy, qz`` (normalised here, a zero vector is no rotation;
+    rotations over 0.3 rad are shortened to 0.3 rad); finger command 0 (closed) … 1 (open).
+    Finite values outside the bounds are clipped; NaN/inf or a wrong shape raise ``ActionError``.
+    mink IK turns the target into joint position targets (see :mod:`morphgym.controller`).
+
+    **Reward** 1.0 on success, else 0.0 (the paper learns from demonstrations, not rewards); the
+    task's named terms are in ``info["terms"]``. **Termination**: success (``info["is_success"]``,
+    set every step). **Truncation**: the 200-step limit (``TimeLimit``), or a simulation that went
+    unstable (``info["sim_unstable"] = True``; the last finite observation is returned).
+
+    **Version history**: v0 — initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": int(C.CONTROL_HZ)}
+
+    def __init__(
+        self,
+        task: str = "reach",
+        morph: MorphLike | str | None = None,
+        image_size: int = 150,
+        render_mode: str | None = None,
+        **unknown: Any,
+    ) -> None:
+        if unknown:
+            raise TypeError(
+                f"unknown keyword argument(s) {sorted(unknown)}; MorphEnv takes "
+                "morph, image_size, render_mode"
+            )
+        if task not in TASKS:
+            raise EnvConfigError(f"unknown task {task!r}; valid tasks are {list(TASKS)}")
+        if isinstance(image_size, bool) or not isinstance(image_size, (int, np.integer)):
+            raise TypeError(f"image_size must be an int (pixels), got {image_size!r}")
+        if not IMAGE_SIZE_RANGE[0] <= int(image_size) <= IMAGE_SIZE_RANGE[1]:
+            raise EnvConfigError(
+                f"image_size {image_size} is outside [{IMAGE_SIZE_RANGE[0]}, {IMAGE_SIZE_RANGE[1]}]"
+            )
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise EnvConfigError(
+                f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'"
+            )
+        self.task_name = task
+        self.image_size = int(image_size)
+        self.render_mode = render_mode
+        self.random_morph = isinstance(morph, str) and morph == "random"
+        if isinstance(morph, str) and not self.random_morph:
+            raise EnvConfigError(
+                f"morph {morph!r} is not a design; pass None, 'random', 7 deltas or a dict"
+            )
+        self.task = TASK_CLASSES[task]()
+        self.observation_space = spaces.Dict(
+            {
+                "image": spaces.Box(0, 255, (self.image_size, self.image_size, 3), np.uint8),
+                "goal": _unit(7),
+                "task": spaces.Box(0.0, 1.0, (4,), np.float32),
+                "morph": _unit(7),
+                "privileged": spaces.Dict({k: _unit(PRIVILEGED_SIZES[k]) for k in PRIVILEGED_KEYS}),
+            }
+        )
+        self.action_space = spaces.Box(ACTION_LOW, ACTION_HIGH, dtype=np.float32)
+        self._task_onehot = np.eye(4, dtype=np.float32)[self.task.index]
+        self.model: mujoco.MjModel | None = None
+        self._onboard: mujoco.Renderer | None = None
+        self._overview: mujoco.Renderer | None = None
+        self._last_obs: dict[str, Any] | None = None
+        initial = Morphology.human() if morph is None or self.random_morph else morph
+        self._load(Morphology.from_any(initial))
+
+    # ------------------------------------------------------------------ design switching
+    def _load(self, morph: Morphology) -> None:
+        """Makes ``morph`` the current design: compiled model (cached), data, IK, renderers."""
+        self.morph = morph
+        self._morph_obs = morph.to_array().astype(np.float32)
+        model = build_model(morph, self.task_name)
+        if model is self.model:
+            return
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.scene = Scene(model)
+        self.controller = IKController(model, dt=1.0 / C.CONTROL_HZ)
+        self._close_renderers()
+        self._onboard = mujoco.Renderer(model, self.image_size, self.image_size)
+        self._warnings = np.zeros(len(self.data.warning), dtype=np.int64)
+
+    def _close_renderers(self) -> None:
+        for renderer in (self._onboard, self._overview):
+            if renderer is not None:
+                renderer.close()
+        self._onboard = self._overview = None
+
+    # ------------------------------------------------------------------ helpers for tasks
+    def forward(self) -> None:
+        mujoco.mj_forward(self.model, self.data)
+
+    def set_object(self, position: np.ndarray, quat: np.ndarray) -> None:
+        adr = self.scene.object_qpos
+        self.data.qpos[adr : adr + 3] = position
+        self.data.qpos[adr + 3 : adr + 7] = quat
+        dof = self.scene.object_dof
+        self.data.qvel[dof : dof + 6] = 0.0
+
+    def set_doors(self, openings: dict[int, float]) -> None:
+        """Door angles [rad] by cabinet index; doors not named are closed."""
+        for i, adr in enumerate(self.scene.door_qpos):
+            self.data.qpos[adr] = openings.get(i, 0.0)
+
+    def set_fingers(self, command: float) -> None:
+        """Finger command 0 (closed) … 1 (open), as position and servo target."""
+        opening = float(np.clip(command, 0.0, 1.0)) * C.FINGER_MAX_OPENING
+        self.data.qpos[self.scene.finger_qpos] = opening
+        self.data.ctrl[self.scene.finger_actuators] = opening
+
+    def set_arm(self, q: np.ndarray) -> None:
+        self.data.qpos[self.scene.arm_qpos] = q
+        self.data.ctrl[self.scene.arm_actuators] = q
+
+    def place_arm(self, position: np.ndarray, quat: np.ndarray, home: str) -> None:
+        """Puts the arm where IK from seed ``C.ARM_HOME[home]`` brings the ee to the given pose."""
+        self.set_arm(np.array(C.ARM_HOME[home]))
+        q = self.controller.solve_pose(self.data.qpos, position, quat)
+        self.set_arm(q)
+
+    def perturb_arm(self, rng: np.random.Generator, noise: float, tries: int = 50) -> None:
+        """Adds uniform joint noise (±``noise`` [rad]) to the arm, redrawn until the arm touches
+        nothing and the ee is above the table; keeps the unperturbed arm if no draw qualifies."""
+        start = self.data.qpos[self.scene.arm_qpos].copy()
+        lo, hi = self.controller.arm_lower, self.controller.arm_upper
+        for _ in range(tries):
+            self.set_arm(np.clip(start + rng.uniform(-noise, noise, size=7), lo, hi))
+            self.forward()
+            if self.scene.ee_pos(self.data)[2] > C.TABLE_HEIGHT + 0.05 and not self._arm_touches():
+                return
+        self.set_arm(start)
+
+    def _arm_touches(self) -> bool:
+        arm = self.scene.arm_bodies
+        for i in range(self.data.ncon):
+            b1 = self.model.geom_bodyid[self.data.contact.geom1[i]]
+            b2 = self.model.geom_bodyid[self.data.contact.geom2[i]]
+            if b1 in arm or b2 in arm:
+                return True
+        return False
+
+    def hold_object(self) -> None:
+        """Puts the cube between the closed fingers at the grasp point, aligned with the gripper."""
+        self.forward()
+        ee = self.scene.ee_pos(self.data)
+        xmat = self.data.site_xmat[self.scene.ee_site]  # row-major; column 1 is the finger axis
+        yaw = float(np.arctan2(-xmat[1], xmat[4]))
+        self.set_object(ee, yaw_quat(yaw))
+        self.data.qpos[self.scene.finger_qpos] = C.OBJECT_HALF
+        self.data.ctrl[self.scene.finger_actuators] = 0.0
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        super().reset(seed=seed)
+        options = dict(options or {})
+        if "morph" in options:
+            chosen = options.pop("morph")
+            self.random_morph = isinstance(chosen, str) and chosen == "random"
+            if not self.random_morph:
+                self._load(Morphology.from_any(chosen))
+        if options:
+            raise EnvConfigError(f"unknown reset option(s) {sorted(options)}; valid: ['morph']")
+        if self.random_morph:
+            self._load(Morphology.sample(self.np_random))
+        mujoco.mj_resetData(self.model, self.data)
+        self.task.reset(self, self.np_random)
+        self.forward()
+        self.controller.reset(self.data)
+        self.data.ctrl[self.scene.arm_actuators] = self.controller.q_cmd
+        mujoco.mj_step(self.model, self.data, nstep=_SETTLE_STEPS)
+        mujoco.mj_forward(self.model, self.data)
+        self._warnings[:] = [w.number for w in self.data.warning]
+        self.controller.reset(self.data)
+        self.data.ctrl[self.scene.arm_actuators] = self.controller.q_cmd
+        obs = self._observe()
+        self._last_obs = obs
+        return obs, {"is_success": False, "sim_unstable": False, "morph": self.morph.to_array()}
+
+    def _check_action(self, action: Any) -> np.ndarray:
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ActionError(f"action must be 8 numbers, got {action!r}") from None
+        if a.shape != (8,):
+            raise ActionError(
+                f"action must have shape (8,) (dx, dy, dz, qw, qx, qy, qz, finger), got {a.shape}"
+            )
+        if not np.all(np.isfinite(a)):
+            raise ActionError(f"action has NaN or inf entries: {a.tolist()}")
+        return np.clip(a, ACTION_LOW, ACTION_HIGH)
+
+    def step(self, action: np.ndarray) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
+        a = self._check_action(action)
+        quat = a[3:7]
+        norm = float(np.linalg.norm(quat))
+        quat = np.array([1.0, 0.0, 0.0, 0.0]) if norm < 1e-8 else quat / norm
+        quat = shorten_rotation(quat, C.MAX_ROTATION_STEP)
+        q_cmd = self.controller.step(self.data, a[:3], quat)
+        self.data.ctrl[self.scene.arm_actuators] = q_cmd
+        self.data.ctrl[self.scene.finger_actuators] = a[7] * C.FINGER_MAX_OPENING
+        mujoco.mj_step(self.model, self.data, nstep=C.N_SUBSTEPS)
+        # mj_step leaves positions, contacts and sites at the start of its last substep; one forward
+        # pass makes the image, the privileged state and the success check agree with qpos.
+        mujoco.mj_forward(self.model, self.data)
+
+        if self._unstable():
+            info = {"is_success": False, "sim_unstable": True, "terms": {}}
+            assert self._last_obs is not None
+            return self._last_obs, 0.0, False, True, info
+        success, terms = self.task.update(self.scene, self.data)
+        obs = self._observe()
+        self._last_obs = obs
+        info = {"is_success": bool(success), "sim_unstable": False, "terms": terms}
+        return obs, float(success), bool(success), False, info
+
+    def _unstable(self) -> bool:
+        counts = np.array([w.number for w in self.data.warning], dtype=np.int64)
+        grew = bool(np.any(counts > self._warnings))
+        self._warnings = counts
+        return grew or not (
+            np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))
+        )
+
+    def _observe(self) -> dict[str, Any]:
+        assert self._onboard is not None
+        self._onboard.update_scene(self.data, camera="onboard")
+        image = self._onboard.render()
+        return {
+            "image": image,
+            "goal": self.task.goal_observation(),
+            "task": self._task_onehot.copy(),
+            "morph": self._morph_obs.copy(),
+            "privileged": self.privileged(),
+        }
+
+    def privileged(self) -> dict[str, np.ndarray]:
+        """The simulator's ground truth, as in the observation's ``privileged`` dict."""
+        s, d = self.scene, self.data
+        fingers = d.qpos[s.finger_qpos]
+        obj = s.object_pose(d)
+        ee = s.ee_pos(d)
+        values = {
+            "joints": np.concatenate([d.qpos[s.arm_qpos], [fingers.sum()]]),
+            "ee": np.concatenate([ee, s.ee_quat(d), fingers]),
+            "ee_goal": self.task.ee_goal(s, d),
+            "object": obj,
+            "contact": np.array([float(s.finger_contact(d)), float(np.linalg.norm(ee - obj[:3]))]),
+            "cabinet": d.qpos[s.door_qpos],
+        }
+        return {k: np.asarray(v, dtype=np.float32) for k, v in values.items()}
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        if self._overview is None:
+            self._overview = mujoco.Renderer(self.model, *C.OVERVIEW_SIZE)
+        self._overview.update_scene(self.data, camera="overview")
+        return self._overview.render()
+
+    def render_camera(self, camera: str, height: int, width: int) -> np.ndarray:
+        """A one-off image from any camera of the scene (for figures and videos)."""
+        with mujoco.Renderer(self.model, height, width) as renderer:
+            renderer.update_scene(self.data, camera=camera)
+            return renderer.render()
+
+    def close(self) -> None:
+        self._close_renderers()

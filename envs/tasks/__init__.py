@@ -1,0 +1,15 @@
+"""The four sub-tasks of the paper, by name."""
+
+from __future__ import annotations
+
+from morphgym.tasks.base import Task
+from morphgym.tasks.close import CloseTask
+from morphgym.tasks.pick import PickTask
+from morphgym.tasks.place import PlaceTask
+from morphgym.tasks.reach import ReachTask
+
+TASK_CLASSES: dict[str, type[Task]] = {
+    cls.name: cls for cls in (ReachTask, PickTask, PlaceTask, CloseTask)
+}
+
+__all__ = ["TASK_CLASSES", "CloseTask", "PickTask", "PlaceTask", "ReachTask", "Task"]

@@ -1,0 +1,58 @@
+"""Place: carry the held object into the open cabinet and release it there."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+
+from morphgym import constants as C
+from morphgym.spatial import QUAT_FORWARD, down_quat
+from morphgym.tasks.base import Task
+
+if TYPE_CHECKING:
+    from morphgym.env import MorphEnv
+    from morphgym.scene import Scene
+
+
+class PlaceTask(Task):
+    """Initial state: one cabinet drawn as the goal with its door open (1.6–2.0 rad), the other
+    closed; the arm holding the cube above the table, gripper down. Success: the cube inside the goal
+    cabinet and no finger touching it (released). ``ee_goal``: the release pose inside the cabinet
+    (gripper horizontal, pointing in)."""
+
+    name = "place"
+    index = 2
+
+    def setup(self, env: MorphEnv, rng: np.random.Generator) -> None:
+        self.cabinet = int(rng.integers(len(C.CABINET_NAMES)))
+        env.set_doors({self.cabinet: rng.uniform(1.6, 2.0)})
+        hold = np.array(
+            [
+                rng.uniform(0.38, 0.48),
+                rng.uniform(-0.10, 0.10),
+                C.TABLE_HEIGHT + rng.uniform(0.16, 0.24),
+            ]
+        )
+        env.place_arm(hold, down_quat(rng.uniform(-0.3, 0.3)), home="down")
+        env.hold_object()
+
+    def ee_goal(self, scene: Scene, data: mujoco.MjData) -> np.ndarray:
+        center = scene.interior_center(data, self.cabinet)
+        floor = C.TABLE_HEIGHT + C.CABINET_WALL
+        return np.concatenate([[center[0], center[1], floor + C.OBJECT_HALF + 0.01], QUAT_FORWARD])
+
+    def condition(self, scene: Scene, data: mujoco.MjData) -> tuple[bool, dict[str, float]]:
+        inside = scene.inside_cabinet(data, self.cabinet, scene.object_pose(data)[:3])
+        touching = scene.finger_contact(data)
+        return inside and not touching, {
+            "object_inside": float(inside),
+            "touching": float(touching),
+        }
+
+
+# Used by the close task: the ee just outside the goal cabinet after a release.
+def post_place_pose(center: np.ndarray) -> np.ndarray:
+    front = C.CABINET_CENTERS_XY[0][0] - C.CABINET_SIZE[0] / 2
+    return np.concatenate([[front - 0.07, center[1], C.TABLE_HEIGHT + 0.09], QUAT_FORWARD])

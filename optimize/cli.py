@@ -1,0 +1,43 @@
+"""The ``magic`` command: one entry point whose subcommands live with the stage they run.
+
+Each subcommand's options are generated (with tyro) from that stage's config dataclass; this module only
+dispatches, so ``morphgym`` never imports torch and ``prism`` never imports mujoco.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+#: subcommand -> (module, function, one-line help)
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "demo": ("morphgym.demo", "main", "render designs from both cameras and step every env"),
+    "train": ("prism.cli", "train_main", "train a PRISM policy on a collected dataset"),
+}
+
+
+def _usage() -> str:
+    lines = ["usage: magic COMMAND [options]   (magic COMMAND --help for its options)", ""]
+    lines += [f"  {name:<10} {help_}" for name, (_, _, help_) in COMMANDS.items()]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help"):
+        print(_usage())
+        return 0
+    name, rest = args[0], args[1:]
+    if name not in COMMANDS:
+        print(
+            f"magic: unknown command {name!r}; valid commands are {sorted(COMMANDS)}\n",
+            file=sys.stderr,
+        )
+        print(_usage(), file=sys.stderr)
+        return 2
+    module, func, _ = COMMANDS[name]
+    return int(getattr(importlib.import_module(module), func)(rest) or 0)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

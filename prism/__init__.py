@@ -1,0 +1,1 @@
+"""prism: the PRISM trainer and the MAGIC policy (in progress)."""
