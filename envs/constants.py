@@ -75,14 +75,15 @@ LINK_RADII: Final[dict[str, float]] = {
 LINK_DENSITY: Final[float] = 700.0
 
 # ---------------------------------------------------------------------------- joints
-#: Arm joints: (name, body that carries it, axis in that body's frame, (lower, upper) [rad]).
+#: Arm joints: (name, body that carries it, axis in that body's frame, (lower, upper) [rad]); the
+#: ranges are those of common 7-DoF arms (Kinova Gen3: bend joints about ±2.4–2.6 rad).
 ARM_JOINTS: Final[tuple[tuple[str, str, tuple[float, float, float], tuple[float, float]], ...]] = (
     ("shoulder_pan", "shoulder", (0.0, 0.0, 1.0), (-2.6, 2.6)),
-    ("shoulder_lift", "bicep", (0.0, 1.0, 0.0), (-1.9, 1.9)),
+    ("shoulder_lift", "bicep", (0.0, 1.0, 0.0), (-2.2, 2.2)),
     ("upper_arm_roll", "elbow", (1.0, 0.0, 0.0), (-2.8, 2.8)),
-    ("elbow_flex", "forearm", (0.0, 1.0, 0.0), (-2.5, 2.5)),
+    ("elbow_flex", "forearm", (0.0, 1.0, 0.0), (-2.6, 2.6)),
     ("forearm_roll", "wrist", (1.0, 0.0, 0.0), (-2.8, 2.8)),
-    ("wrist_pitch", "gripper", (0.0, 1.0, 0.0), (-2.0, 2.0)),
+    ("wrist_pitch", "gripper", (0.0, 1.0, 0.0), (-2.3, 2.3)),
     ("wrist_roll", "gripper", (1.0, 0.0, 0.0), (-2.8, 2.8)),
 )
 ARM_JOINT_NAMES: Final[tuple[str, ...]] = tuple(j[0] for j in ARM_JOINTS)
@@ -159,9 +160,8 @@ MAX_ROTATION_STEP: Final[float] = 0.3  # rotation per env step [rad]; larger del
 
 # ---------------------------------------------------------------------------- arm seeds
 #: Seed configurations [rad] from which reset-time IK starts, in the order of ``ARM_JOINT_NAMES``:
-#: the upper arm raised 69° so that every design starts clear of the table and the cabinets, the
-#: gripper pointing down or forward. IK then descends to the task's initial pose.
-ARM_HOME: Final[dict[str, tuple[float, ...]]] = {
-    "down": (0.0, -1.2, 0.0, 1.2, 0.0, math.pi / 2, 0.0),
-    "forward": (0.0, -1.2, 0.0, 1.2, 0.0, 0.0, 0.0),
-}
+#: (shoulder lift, elbow flex) pairs with the upper arm raised, so that every design starts clear of
+#: the table and the cabinets; the wrist pitch completes the gripper pointing down or forward. IK runs
+#: from each and the env keeps the solution nearest the pose with the most room to its joint limits.
+ARM_SEED_BENDS: Final[tuple[tuple[float, float], ...]] = ((-1.2, 1.2), (-0.7, 2.0), (-1.5, 2.4))
+ARM_SEED_PITCH: Final[dict[str, float]] = {"down": math.pi / 2, "forward": 0.0}

@@ -51,7 +51,13 @@ class IKController:
         self.ee_task = mink.FrameTask(
             "ee", "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-2
         )
-        self.posture_task = mink.PostureTask(model, cost=1e-3)
+        # The posture task resolves the arm's redundancy: it damps the joints and unwinds the three
+        # roll joints towards zero, which keeps them away from their limits over long motions.
+        cost = np.zeros(model.nv)
+        cost[self.arm_dof] = 1e-3
+        self._roll_idx = [i for i, n in enumerate(C.ARM_JOINT_NAMES) if n.endswith("roll")]
+        cost[self.arm_dof[self._roll_idx]] = 2e-2
+        self.posture_task = mink.PostureTask(model, cost=cost)
         velocities = {name: C.ARM_MAX_VELOCITY for name in C.ARM_JOINT_NAMES}
         self.limits: list[mink.Limit] = [
             mink.ConfigurationLimit(model),
@@ -75,10 +81,14 @@ class IKController:
         return q
 
     def reset(self, data: mujoco.MjData) -> None:
-        """Starts commanding the measured arm configuration; the posture task keeps it as nominal."""
+        """Starts commanding the measured arm configuration."""
         self.q_cmd = np.clip(data.qpos[self.arm_qpos], self.arm_lower, self.arm_upper)
         self.configuration.update(self._ik_qpos(data.qpos, self.q_cmd))
-        self.posture_task.set_target(self.configuration.q)
+
+    def _set_posture_target(self) -> None:
+        target = self.configuration.q.copy()
+        target[self.arm_qpos[self._roll_idx]] = 0.0
+        self.posture_task.set_target(target)
 
     def commanded_ee_pose(self) -> mink.SE3:
         """World pose of site ``ee`` in the commanded configuration (as of the last update)."""
@@ -86,6 +96,7 @@ class IKController:
 
     def _solve(self, iterations: int, dt: float) -> None:
         for _ in range(iterations):
+            self._set_posture_target()
             vel = mink.solve_ik(
                 self.configuration,
                 [self.ee_task, self.posture_task],
@@ -129,7 +140,6 @@ class IKController:
         obstacles, and is the closest the design gets when the pose is out of its reach.
         """
         self.configuration.update(self._ik_qpos(qpos, qpos[self.arm_qpos]))
-        self.posture_task.set_target(self.configuration.q)
         self.ee_task.set_target(
             mink.SE3.from_rotation_and_translation(mink.SO3(np.asarray(quat, float)), position)
         )

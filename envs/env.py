@@ -176,10 +176,25 @@ class MorphEnv(gym.Env):
         self.data.ctrl[self.scene.arm_actuators] = q
 
     def place_arm(self, position: np.ndarray, quat: np.ndarray, home: str) -> None:
-        """Puts the arm where IK from seed ``C.ARM_HOME[home]`` brings the ee to the given pose."""
-        self.set_arm(np.array(C.ARM_HOME[home]))
-        q = self.controller.solve_pose(self.data.qpos, position, quat)
-        self.set_arm(q)
+        """Puts the arm where reset-time IK brings the ee to the given pose.
+
+        IK runs from each seed of ``C.ARM_SEED_BENDS`` (gripper ``home`` = "down" or "forward"); the
+        solution within 1 cm of the pose with the most room to its joint limits wins (else the
+        nearest)."""
+        ctl = self.controller
+        span = ctl.arm_upper - ctl.arm_lower
+        best, best_key = None, None
+        for lift, elbow in C.ARM_SEED_BENDS:
+            seed = np.zeros(7)
+            seed[1], seed[3], seed[5] = lift, elbow, C.ARM_SEED_PITCH[home] - lift - elbow
+            self.set_arm(np.clip(seed, ctl.arm_lower, ctl.arm_upper))
+            q = ctl.solve_pose(self.data.qpos, position, quat)
+            error = float(np.linalg.norm(ctl.commanded_ee_pose().translation() - position))
+            margin = float(np.min(np.minimum(q - ctl.arm_lower, ctl.arm_upper - q) / span))
+            key = (max(error, 0.01), -margin)
+            if best_key is None or key < best_key:
+                best, best_key = q, key
+        self.set_arm(best)
 
     def perturb_arm(self, rng: np.random.Generator, noise: float, tries: int = 50) -> None:
         """Adds uniform joint noise (±``noise`` [rad]) to the arm, redrawn until the arm touches

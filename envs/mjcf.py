@@ -194,8 +194,9 @@ def _add_world(spec: mujoco.MjSpec) -> None:
             contype=0,
             conaffinity=0,
         )
-    target = np.array([0.38, 0.0, C.TABLE_HEIGHT + 0.12])
-    pos = np.array([0.55, -1.85, 1.45])
+    # Over the robot's right shoulder: the arm, both cabinet openings and the doors in view.
+    target = np.array([0.45, 0.05, C.TABLE_HEIGHT + 0.05])
+    pos = np.array([-0.45, -1.35, 1.95])
     world.add_camera(
         name="overview", pos=list(pos), quat=list(_look_at_quat(pos, target)), fovy=45.0
     )
@@ -243,16 +244,17 @@ def _add_cabinets(spec: mujoco.MjSpec) -> None:
             size=[depth / 2 - t / 2, width / 2 - t, height / 2 - t],
             rgba=[0, 0, 0, 0],
         )
-        # The door hangs on the cabinet's inner edge (towards the workspace centre) and swings open
-        # towards the robot; the hinge axis is mirrored so that a positive angle always opens it.
-        sign = -1.0 if cy > 0 else 1.0  # side of the hinge in the cabinet frame
+        # The door hangs on the cabinet's outer edge and swings open towards the robot, so an open
+        # door stands beside the workspace, not in the arm's way; the hinge axis is mirrored so that
+        # a positive angle always opens it.
+        sign = 1.0 if cy > 0 else -1.0  # side of the hinge in the cabinet frame
         door = body.add_body(
             name=f"door_{name}", pos=[-depth / 2 - t / 2 - 0.003, sign * width / 2, 0.0]
         )
         door.add_joint(
             name=f"door_{name}_hinge",
             type=mujoco.mjtJoint.mjJNT_HINGE,
-            axis=[0.0, 0.0, 1.0 if cy > 0 else -1.0],
+            axis=[0.0, 0.0, -sign],
             range=[0.0, C.DOOR_MAX_OPENING],
             limited=mujoco.mjtLimited.mjLIMITED_TRUE,
             damping=C.DOOR_DAMPING,

@@ -21,7 +21,7 @@ CLOSED_TOLERANCE = np.deg2rad(5.0)  # [rad]
 
 class CloseTask(Task):
     """Initial state: the post-placing pose — the cube inside the goal cabinet, its door open
-    (1.4–1.9 rad), the gripper open just outside the opening. Success: the goal door within 5° of
+    (1.2–1.6 rad), the gripper open just outside the opening. Success: the goal door within 5° of
     closed. ``ee_goal``: the middle of the closed door's outer face."""
 
     name = "close"
@@ -29,7 +29,7 @@ class CloseTask(Task):
 
     def setup(self, env: MorphEnv, rng: np.random.Generator) -> None:
         self.cabinet = int(rng.integers(len(C.CABINET_NAMES)))
-        env.set_doors({self.cabinet: rng.uniform(1.4, 1.9)})
+        env.set_doors({self.cabinet: rng.uniform(1.2, 1.6)})
         env.forward()
         center = env.scene.interior_center(env.data, self.cabinet)
         floor = C.TABLE_HEIGHT + C.CABINET_WALL

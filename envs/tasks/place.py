@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 
 
 class PlaceTask(Task):
-    """Initial state: one cabinet drawn as the goal with its door open (1.6–2.0 rad), the other
+    """Initial state: one cabinet drawn as the goal with its door open (1.4–1.7 rad), the other
     closed; the arm holding the cube above the table, gripper down. Success: the cube inside the goal
     cabinet and no finger touching it (released). ``ee_goal``: the release pose inside the cabinet
     (gripper horizontal, pointing in)."""
@@ -27,7 +27,7 @@ class PlaceTask(Task):
 
     def setup(self, env: MorphEnv, rng: np.random.Generator) -> None:
         self.cabinet = int(rng.integers(len(C.CABINET_NAMES)))
-        env.set_doors({self.cabinet: rng.uniform(1.6, 2.0)})
+        env.set_doors({self.cabinet: rng.uniform(1.4, 1.7)})
         hold = np.array(
             [
                 rng.uniform(0.38, 0.48),

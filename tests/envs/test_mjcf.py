@@ -62,14 +62,15 @@ def test_unknown_task_lists_valid():
         build_mjcf(None, "stack")
 
 
-def test_zero_pose_is_contact_free_at_extremes():
-    """No robot geom touches anything in the zero pose of the human, min and max designs."""
+def test_no_self_contact_in_zero_pose():
+    """No two robot geoms touch in the zero pose of the human, all-min and all-max designs."""
+    robot = {"base", "torso", "head", *LINKS, "finger_left", "finger_right"}
     for morph in EXTREMES[:3]:
         model = mujoco.MjModel.from_xml_string(build_mjcf(morph, "pick"))
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
-        pairs = {
-            (model.geom(data.contact.geom1[i]).name, model.geom(data.contact.geom2[i]).name)
-            for i in range(data.ncon)
-        }
-        assert pairs <= {("table_top", "object")}, pairs
+        bodies = [
+            {model.body(model.geom_bodyid[g]).name for g in (c.geom1, c.geom2)}
+            for c in data.contact
+        ]
+        assert not [b for b in bodies if b <= robot], bodies

@@ -1,0 +1,32 @@
+"""Scripted experts for the four tasks, and ``make_expert``."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from morphgym.errors import EnvConfigError
+from morphgym.experts.base import FAILURE_REASONS, Expert, ExpertResult, Waypoint
+from morphgym.experts.close import CloseExpert
+from morphgym.experts.pick import PickExpert
+from morphgym.experts.place import PlaceExpert
+from morphgym.experts.reach import ReachExpert
+
+EXPERTS: dict[str, type[Expert]] = {
+    "reach": ReachExpert,
+    "pick": PickExpert,
+    "place": PlaceExpert,
+    "close": CloseExpert,
+}
+
+
+def make_expert(env: gym.Env) -> Expert:
+    """The scripted expert for ``env``'s task (any wrapper of a ``MorphEnv``)."""
+    task = getattr(env.unwrapped, "task_name", None)
+    if task not in EXPERTS:
+        raise EnvConfigError(
+            f"no expert for {env!r}: expected a morphgym env, task one of {list(EXPERTS)}"
+        )
+    return EXPERTS[task](env)
+
+
+__all__ = ["EXPERTS", "FAILURE_REASONS", "Expert", "ExpertResult", "Waypoint", "make_expert"]

@@ -1,0 +1,49 @@
+"""Place expert: carry to the open cabinet turning the gripper horizontal, insert, release, retract."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from morphgym import constants as C
+from morphgym.experts.base import STAY, Expert, Waypoint
+from morphgym.spatial import QUAT_FORWARD
+
+INSERT_HEIGHT = C.TABLE_HEIGHT + C.CABINET_WALL + C.OBJECT_HALF + 0.02  # grasp point inside [m]
+PRE_INSERT = 0.12  # stand-off in front of the opening [m]
+
+
+def cabinet_front(index: int) -> float:
+    """x of the cabinet's open front [m]."""
+    return C.CABINET_CENTERS_XY[index][0] - C.CABINET_SIZE[0] / 2
+
+
+class PlaceExpert(Expert):
+    """Waypoints through the middle of the opening; dropping the cube on the way is ``grasp_slip``."""
+
+    def make_plan(self) -> list[Waypoint]:
+        env = self.env
+        cab = env.task.cabinet
+        cx, cy = C.CABINET_CENTERS_XY[cab]
+        q = QUAT_FORWARD
+        front = np.array([cabinet_front(cab) - PRE_INSERT, cy, INSERT_HEIGHT])
+        inside = np.array([cx + 0.01, cy, INSERT_HEIGHT])
+        return [
+            # The gripper turns horizontal on the way: turning in place near the body folds long
+            # arms into their joint limits.
+            Waypoint(
+                front, q, 0.0, speed=0.03, tol=0.015, angle_tol=0.08, timeout=80, name="carry"
+            ),
+            Waypoint(inside, q, 0.0, speed=0.02, tol=0.012, angle_tol=0.08, name="insert"),
+            Waypoint(inside, q, 1.0, tol=0.05, angle_tol=0.3, hold=6, timeout=20, name="release"),
+            Waypoint(front, q, 1.0, speed=0.02, tol=0.02, hold=STAY, name="retract"),
+        ]
+
+    def check_grasp(self) -> None:
+        carrying = self._k < 2
+        if (
+            carrying
+            and self.result.failure is None
+            and not self.env.scene.finger_contact(self.env.data)
+        ):
+            self.result.failure = "grasp_slip"
+            self.result.failed_waypoint = self.plan[self._k].name

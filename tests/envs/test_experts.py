@@ -1,0 +1,54 @@
+"""Scripted experts at the human design, and their failure classification."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import morphgym
+from morphgym.experts import FAILURE_REASONS, make_expert
+
+
+def run_episode(env, expert, seed):
+    obs, info = env.reset(seed=seed)
+    expert.reset(obs, info)
+    actions = []
+    for _ in range(200):
+        action = expert.act(obs)
+        actions.append(action)
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    return info, np.array(actions)
+
+
+@pytest.mark.parametrize("task", morphgym.TASKS)
+def test_expert_succeeds_at_human_design(task):
+    """Each task's expert succeeds on 3 seeded episodes at the human design."""
+    env = gym.make(morphgym.ENV_IDS[task], image_size=32)
+    expert = make_expert(env)
+    for seed in range(3):
+        info, actions = run_episode(env, expert, seed)
+        assert info["is_success"], (task, seed, expert.result)
+        assert env.action_space.contains(actions[0].astype(np.float32))
+
+
+def test_unreachable_goal_is_classified():
+    """A reach goal far outside the shortest arm's reach fails as 'unreachable'."""
+    env = gym.make("MorphReach-v0", image_size=32, morph=morphgym.Morphology.minimum())
+    expert = make_expert(env)
+    obs, info = env.reset(seed=0)
+    env.unwrapped.task.goal_pose[:3] = [0.9, 0.5, 0.9]
+    expert.reset(obs, info)
+    for _ in range(200):
+        obs, _, terminated, truncated, info = env.step(expert.act(obs))
+        if terminated or truncated:
+            break
+    assert not info["is_success"]
+    assert expert.result.failure == "unreachable"
+    assert expert.result.failure in FAILURE_REASONS
+
+
+def test_make_expert_rejects_other_envs():
+    """make_expert names what it expected when given a foreign env."""
+    with pytest.raises(ValueError, match="expected a morphgym env"):
+        make_expert(gym.make("CartPole-v1"))
