@@ -12,6 +12,7 @@ import sys
 #: subcommand -> (module, function, one-line help)
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "demo": ("morphgym.demo", "main", "render designs from both cameras and step every env"),
+    "collect": ("morphgym.collect", "main", "collect expert demonstrations across designs"),
     "train": ("prism.cli", "train_main", "train a PRISM policy on a collected dataset"),
 }
 

@@ -1,0 +1,360 @@
+"""Cross-morphology data collection (Algorithm 1 of the paper): ``magic collect`` and :func:`collect`.
+
+Sample a design, reset, plan, execute, keep only successes, until N successful episodes. Attempt ``i``
+uses episode seed ``seed + i``; with ``--morph random`` that seed also draws the design, so an attempt
+is the same on any worker and any backend. Attempts are grouped into work units of ``unit_size``; a
+unit writes one shard (complete or absent) holding its successes. The dataset is the first N successes
+in attempt order, whatever the number of workers: a rerun skips the units on disk, and units computed
+past N are dropped.
+"""
+
+from __future__ import annotations
+
+import collections
+import concurrent.futures as cf
+import dataclasses
+import json
+import multiprocessing as mp
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import gymnasium as gym
+import h5py
+import imageio.v2 as imageio
+import mujoco
+import numpy as np
+import tyro
+from tqdm import tqdm
+
+from morphgym import constants as C
+from morphgym.dataset import (
+    Episode,
+    keep_first,
+    read_shard_attrs,
+    shard_name,
+    shard_paths,
+    write_shard,
+)
+from morphgym.errors import EnvConfigError
+from morphgym.experts import make_expert
+from morphgym.mjcf import TASKS, build_model, mjcf_sha1
+from morphgym.morphology import Morphology
+from morphgym.registration import ENV_IDS
+
+
+@dataclasses.dataclass(frozen=True)
+class CollectConfig:
+    """Collect N successful expert demonstrations into a dataset folder."""
+
+    task: Annotated[str, tyro.conf.arg(help=f"one of {TASKS}")] = "pick"
+    episodes: Annotated[int, tyro.conf.arg(help="successful episodes to keep (N)")] = 20
+    morph: Annotated[
+        str, tyro.conf.arg(help="'random' (Algorithm 1), 'human', or a JSON list/dict of deltas")
+    ] = "random"
+    workers: Annotated[int, tyro.conf.arg(help="parallel workers (processes or Ray tasks)")] = 1
+    backend: Annotated[Literal["process", "ray"], tyro.conf.arg(help="how workers run")] = "process"
+    ray_address: Annotated[
+        str | None, tyro.conf.arg(help="Ray cluster address; default starts a local Ray")
+    ] = None
+    out: Annotated[Path, tyro.conf.arg(help="dataset folder")] = Path("runs/data")
+    seed: Annotated[int, tyro.conf.arg(help="seed of attempt 0; attempt i uses seed + i")] = 0
+    image_size: Annotated[int, tyro.conf.arg(help="onboard image side [px]")] = 150
+    unit_size: Annotated[int, tyro.conf.arg(help="attempts per work unit (one shard each)")] = 8
+    max_attempts: Annotated[
+        int, tyro.conf.arg(help="give up after this many attempts (0: 20 x episodes)")
+    ] = 0
+    video: Annotated[int, tyro.conf.arg(help="save this many episodes as mp4")] = 0
+
+    def __post_init__(self) -> None:
+        if self.task not in TASKS:
+            raise EnvConfigError(f"unknown task {self.task!r}; valid tasks are {list(TASKS)}")
+        for name in ("episodes", "workers", "unit_size", "image_size"):
+            if getattr(self, name) < 1:
+                raise EnvConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.max_attempts < 0 or self.video < 0:
+            raise EnvConfigError("max_attempts and video must be >= 0")
+        parse_morph(self.morph)  # fail early on a bad design
+
+    @property
+    def attempt_limit(self) -> int:
+        return self.max_attempts or 20 * self.episodes
+
+    def dataset_key(self) -> dict[str, Any]:
+        """The settings that define the episodes; a rerun into the same folder must match."""
+        return {k: getattr(self, k) for k in ("task", "morph", "seed", "image_size", "unit_size")}
+
+
+def parse_morph(spec: str) -> Morphology | str:
+    """'random', 'human' or a JSON list/dict of deltas."""
+    if spec == "random":
+        return "random"
+    if spec == "human":
+        return Morphology.human()
+    try:
+        value = json.loads(spec)
+    except json.JSONDecodeError:
+        raise EnvConfigError(
+            f"--morph {spec!r} is not 'random', 'human' or JSON (a list of 7 deltas or a dict)"
+        ) from None
+    return Morphology.from_any(value)
+
+
+# ---------------------------------------------------------------------------- one work unit
+_ENVS: dict[tuple, tuple[gym.Env, Any]] = {}  # per worker process: env and expert, built once
+
+
+def _env_and_expert(task: str, morph: str, image_size: int) -> tuple[gym.Env, Any]:
+    key = (task, morph, image_size)
+    if key not in _ENVS:
+        env = gym.make(ENV_IDS[task], morph=parse_morph(morph), image_size=image_size)
+        _ENVS[key] = (env, make_expert(env))
+    return _ENVS[key]
+
+
+def run_episode(env: gym.Env, expert: Any, seed: int) -> tuple[Episode, dict[str, Any]]:
+    """One expert episode from ``env.reset(seed=seed)``; returns the recording and the last info."""
+    obs, info = env.reset(seed=seed)
+    expert.reset(obs, info)
+    u = env.unwrapped
+    episode = Episode(u.task_name, seed, u.morph.to_array(), mjcf_sha1(u.morph, u.task_name))
+    while True:
+        action = expert.act(obs)
+        episode.add(obs, action, u.data.qpos, u.data.qvel)
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    episode.success = bool(info["is_success"])
+    return episode, info
+
+
+def run_unit(cfg_key: dict[str, Any], unit: int, out: str) -> dict[str, Any]:
+    """Runs the attempts of work unit ``unit`` and writes its shard; returns its statistics."""
+    env, expert = _env_and_expert(cfg_key["task"], cfg_key["morph"], cfg_key["image_size"])
+    first = cfg_key["seed"] + unit * cfg_key["unit_size"]
+    kept, attempts, steps, t0 = [], [], 0, time.perf_counter()
+    for seed in range(first, first + cfg_key["unit_size"]):
+        episode, info = run_episode(env, expert, seed)
+        steps += len(episode)
+        reason = None if episode.success else (expert.result.failure or "timeout")
+        if info.get("sim_unstable"):
+            reason = "sim_unstable"
+        attempts.append({"seed": seed, "morph": episode.morph.tolist(), "failure": reason})
+        if episode.success:
+            kept.append(episode)
+    stats = {
+        "unit": unit,
+        "attempts": attempts,
+        "successes": len(kept),
+        "steps": steps,
+        "wall_s": time.perf_counter() - t0,
+    }
+    write_shard(
+        Path(out) / shard_name(unit),
+        kept,
+        {**stats, "config": cfg_key},
+        ENV_IDS[cfg_key["task"]],
+        cfg_key["image_size"],
+    )
+    return stats
+
+
+# ---------------------------------------------------------------------------- backends
+def _process_results(cfg: CollectConfig, units: Iterator[int]) -> Iterator[dict[str, Any]]:
+    key, out = cfg.dataset_key(), str(cfg.out)
+    if cfg.workers == 1:  # in this process: no pickling, and a kill leaves no orphan workers
+        for unit in units:
+            yield run_unit(key, unit, out)
+        return
+    # spawn: a forked child inherits the parent's GL state and can hang in the renderer.
+    with cf.ProcessPoolExecutor(cfg.workers, mp_context=mp.get_context("spawn")) as pool:
+        pending: set[cf.Future] = set()
+        try:
+            while True:
+                while len(pending) < cfg.workers:
+                    unit = next(units, None)
+                    if unit is None:
+                        break
+                    pending.add(pool.submit(run_unit, key, unit, out))
+                if not pending:
+                    return
+                done, pending = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+                for future in done:
+                    yield future.result()
+        finally:
+            pool.shutdown(cancel_futures=True)
+
+
+def _ray_results(cfg: CollectConfig, units: Iterator[int]) -> Iterator[dict[str, Any]]:
+    import ray
+
+    if not ray.is_initialized():
+        ray.init(address=cfg.ray_address, include_dashboard=False, log_to_driver=False)
+    remote = ray.remote(num_cpus=1)(run_unit)
+    key, out = cfg.dataset_key(), str(cfg.out.resolve())
+    pending: list = []
+    try:
+        while True:
+            while len(pending) < cfg.workers:
+                unit = next(units, None)
+                if unit is None:
+                    break
+                pending.append(remote.remote(key, unit, out))
+            if not pending:
+                return
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                yield ray.get(ref)
+    finally:
+        ray.get(pending)  # let units already started finish, so no shard lands after the summary
+
+
+# ---------------------------------------------------------------------------- the driver
+def _check_folder(cfg: CollectConfig) -> None:
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    for tmp in cfg.out.glob("*.tmp"):
+        tmp.unlink()  # left by a killed worker; never read
+    meta = cfg.out / "collect.json"
+    key = cfg.dataset_key()
+    if meta.exists():
+        old = json.loads(meta.read_text())
+        if old != key:
+            raise EnvConfigError(
+                f"{cfg.out} holds a dataset collected with {old}; this run asks for {key}. "
+                "Use another --out or the same settings."
+            )
+    else:
+        meta.write_text(json.dumps(key, indent=2))
+
+
+def collect(cfg: CollectConfig) -> dict[str, Any]:
+    """Runs (or resumes) a collection; returns the summary that is also written to summary.json."""
+    _check_folder(cfg)
+    done = {int(read_shard_attrs(p)["unit"]): read_shard_attrs(p) for p in shard_paths(cfg.out)}
+    max_units = -(-cfg.attempt_limit // cfg.unit_size)
+    if done:
+        print(f"collect: resuming, {len(done)} unit(s) already in {cfg.out}")
+
+    def prefix_successes() -> int:
+        total = 0
+        for unit in range(max_units):
+            if unit not in done:
+                break
+            total += done[unit]["successes"]
+        return total
+
+    def needed() -> Iterator[int]:
+        for unit in range(max_units):
+            if prefix_successes() >= cfg.episodes:
+                return
+            if unit not in done:
+                yield unit
+
+    bar = tqdm(total=cfg.episodes, desc=f"collect {cfg.task}", unit="ep")
+    bar.update(min(prefix_successes(), cfg.episodes))
+    t0, steps = time.perf_counter(), 0
+    results = (_ray_results if cfg.backend == "ray" else _process_results)(cfg, needed())
+    try:
+        for stats in results:
+            done[stats["unit"]] = stats
+            steps += stats["steps"]
+            bar.n = min(prefix_successes(), cfg.episodes)
+            attempts = sum(len(s["attempts"]) for s in done.values())
+            rate = steps / (time.perf_counter() - t0)
+            bar.set_postfix(attempts=attempts, steps_per_s=f"{rate:.0f}")
+            bar.refresh()
+            if prefix_successes() >= cfg.episodes:
+                break
+    finally:
+        results.close()  # stops the workers; units still running finish and are dropped below
+        bar.close()
+    wall = time.perf_counter() - t0
+    summary = _finalize(cfg, done, max_units)
+    summary.update(
+        {"wall_s": wall, "steps_this_run": steps, "steps_per_s": steps / wall if wall else 0.0}
+    )
+    summary["successes_per_min"] = summary["episodes"] / (wall / 60) if steps and wall else None
+    (cfg.out / "summary.json").write_text(json.dumps(summary, indent=2))
+    if cfg.video:
+        write_videos(cfg.out, cfg.video)
+    print(
+        f"collect: {summary['episodes']} episodes from {summary['attempts']} attempts "
+        f"({summary['success_rate']:.0%}) in {cfg.out}; failures {summary['failures']}"
+    )
+    return summary
+
+
+def _finalize(cfg: CollectConfig, done: dict[int, dict], max_units: int) -> dict[str, Any]:
+    """Keeps the first N successes in attempt order: trims the unit that crosses N, drops later ones."""
+    total, kept_units, attempts = 0, [], []
+    for unit in range(max_units):
+        if unit not in done or total >= cfg.episodes:
+            break
+        take = min(done[unit]["successes"], cfg.episodes - total)
+        if take < done[unit]["successes"]:
+            keep_first(cfg.out / shard_name(unit), take)
+        for attempt in done[unit]["attempts"]:  # the attempts up to the last kept success
+            if total >= cfg.episodes:
+                break
+            attempts.append(attempt)
+            total += attempt["failure"] is None
+        kept_units.append(unit)
+    for path in shard_paths(cfg.out):
+        if int(read_shard_attrs(path)["unit"]) not in kept_units:
+            path.unlink()
+    failures = collections.Counter(a["failure"] for a in attempts if a["failure"])
+    by_design: dict[str, dict[str, int]] = {}
+    for a in attempts:
+        design = json.dumps(np.round(a["morph"], 4).tolist())
+        entry = by_design.setdefault(design, {"attempts": 0, "successes": 0})
+        entry["attempts"] += 1
+        entry["successes"] += a["failure"] is None
+        if a["failure"]:
+            entry[a["failure"]] = entry.get(a["failure"], 0) + 1
+    if total < cfg.episodes:
+        print(f"collect: only {total} successes within {cfg.attempt_limit} attempts")
+    return {
+        "config": dataclasses.asdict(cfg) | {"out": str(cfg.out)},
+        "episodes": total,
+        "attempts": len(attempts),
+        "success_rate": total / len(attempts) if attempts else 0.0,
+        "failures": dict(failures),
+        "by_design": by_design,
+    }
+
+
+# ---------------------------------------------------------------------------- videos
+def write_videos(folder: Path, count: int) -> list[Path]:
+    """Re-renders the first ``count`` episodes from their stored qpos: overview | onboard mp4s."""
+    out = Path(folder) / "videos"
+    out.mkdir(exist_ok=True)
+    written: list[Path] = []
+    for path in shard_paths(folder):
+        with h5py.File(path, "r") as f:
+            for name in sorted(f["data"], key=lambda n: int(n.split("_")[1])):
+                if len(written) >= count:
+                    return written
+                g = f["data"][name]
+                model = build_model(Morphology.from_any(g.attrs["morph"]), str(g.attrs["task"]))
+                data = mujoco.MjData(model)
+                frames = []
+                with mujoco.Renderer(model, *C.OVERVIEW_SIZE) as renderer:
+                    h = C.OVERVIEW_SIZE[0]
+                    with mujoco.Renderer(model, h, h) as onboard:
+                        for qpos in g["qpos"][:]:
+                            data.qpos[:] = qpos
+                            mujoco.mj_forward(model, data)
+                            renderer.update_scene(data, camera="overview")
+                            onboard.update_scene(data, camera="onboard")
+                            frames.append(np.concatenate([renderer.render(), onboard.render()], 1))
+                video = out / f"{g.attrs['task']}_seed{int(g.attrs['seed'])}.mp4"
+                imageio.mimwrite(video, frames, fps=int(C.CONTROL_HZ), macro_block_size=1)
+                written.append(video)
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    cfg = tyro.cli(CollectConfig, args=argv, prog="magic collect")
+    summary = collect(cfg)
+    return 0 if summary["episodes"] >= cfg.episodes else 1

@@ -1,0 +1,140 @@
+"""The dataset writer: one HDF5 shard per work unit, written atomically (schema: docs/dataset.md)."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from morphgym.env import PRIVILEGED_KEYS
+
+FORMAT = "morphgym-dataset"
+FORMAT_VERSION = 1
+SHARD_PREFIX = "shard-"
+SHARD_SUFFIX = ".hdf5"
+
+
+class Episode:
+    """The steps of one episode, as recorded before each action."""
+
+    def __init__(self, task: str, seed: int, morph: np.ndarray, mjcf_sha1: str) -> None:
+        self.task, self.seed, self.morph, self.mjcf_sha1 = task, seed, morph, mjcf_sha1
+        self.images: list[np.ndarray] = []
+        self.goal: list[np.ndarray] = []
+        self.task_onehot: list[np.ndarray] = []
+        self.morph_obs: list[np.ndarray] = []
+        self.privileged: dict[str, list[np.ndarray]] = {k: [] for k in PRIVILEGED_KEYS}
+        self.actions: list[np.ndarray] = []
+        self.qpos: list[np.ndarray] = []
+        self.qvel: list[np.ndarray] = []
+        self.success = False
+
+    def add(
+        self, obs: dict[str, Any], action: np.ndarray, qpos: np.ndarray, qvel: np.ndarray
+    ) -> None:
+        self.images.append(obs["image"])
+        self.goal.append(obs["goal"])
+        self.task_onehot.append(obs["task"])
+        self.morph_obs.append(obs["morph"])
+        for k in PRIVILEGED_KEYS:
+            self.privileged[k].append(obs["privileged"][k])
+        self.actions.append(np.asarray(action, dtype=np.float32))
+        self.qpos.append(qpos.copy())
+        self.qvel.append(qvel.copy())
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+
+def shard_name(unit: int) -> str:
+    return f"{SHARD_PREFIX}{unit:05d}{SHARD_SUFFIX}"
+
+
+def write_shard(
+    path: Path, episodes: Sequence[Episode], attrs: dict[str, Any], env_id: str, image_size: int
+) -> None:
+    """Writes ``episodes`` to ``path`` atomically: a temporary file renamed once complete.
+
+    ``attrs`` go to the file's root as JSON strings (dicts, lists) or scalars.
+    """
+    tmp = path.with_name(path.name + ".tmp")
+    with h5py.File(tmp, "w") as f:
+        f.attrs["format"] = FORMAT
+        f.attrs["format_version"] = FORMAT_VERSION
+        f.attrs["env_id"] = env_id
+        f.attrs["image_size"] = image_size
+        for key, value in attrs.items():
+            f.attrs[key] = json.dumps(value) if isinstance(value, (dict, list)) else value
+        data = f.create_group("data")
+        for i, ep in enumerate(episodes):
+            g = data.create_group(f"demo_{i}")
+            images = np.stack(ep.images)  # (T, H, W, 3) uint8
+            g.create_dataset(
+                "obs/image",
+                data=images,
+                chunks=(1, *images.shape[1:]),
+                compression="gzip",
+                compression_opts=1,
+                shuffle=True,
+            )
+            g.create_dataset("obs/goal", data=np.stack(ep.goal).astype(np.float32))
+            g.create_dataset("obs/task", data=np.stack(ep.task_onehot).astype(np.float32))
+            g.create_dataset("obs/morph", data=np.stack(ep.morph_obs).astype(np.float32))
+            for k in PRIVILEGED_KEYS:
+                g.create_dataset(
+                    f"obs/privileged/{k}", data=np.stack(ep.privileged[k]).astype(np.float32)
+                )
+            g.create_dataset("actions", data=np.stack(ep.actions).astype(np.float32))
+            g.create_dataset("qpos", data=np.stack(ep.qpos).astype(np.float64))
+            g.create_dataset("qvel", data=np.stack(ep.qvel).astype(np.float64))
+            g.attrs["task"] = ep.task
+            g.attrs["morph"] = np.asarray(ep.morph, dtype=np.float64)
+            g.attrs["seed"] = int(ep.seed)
+            g.attrs["success"] = bool(ep.success)
+            g.attrs["num_steps"] = len(ep)
+            g.attrs["mjcf_sha1"] = ep.mjcf_sha1
+    os.replace(tmp, path)
+
+
+def read_shard_attrs(path: Path) -> dict[str, Any]:
+    """Root attributes of a shard, JSON strings decoded."""
+    out: dict[str, Any] = {}
+    with h5py.File(path, "r") as f:
+        for key, value in f.attrs.items():
+            if isinstance(value, str) and value[:1] in "[{":
+                value = json.loads(value)
+            out[key] = value.item() if isinstance(value, np.generic) else value
+    return out
+
+
+def shard_paths(folder: Path) -> list[Path]:
+    """Complete shards of a dataset folder, in unit order."""
+    return sorted(Path(folder).glob(f"{SHARD_PREFIX}*{SHARD_SUFFIX}"))
+
+
+def episode_seeds(folder: Path) -> list[int]:
+    """Seeds of every episode in a dataset folder, in shard and episode order."""
+    seeds = []
+    for path in shard_paths(folder):
+        with h5py.File(path, "r") as f:
+            demos = sorted(f["data"], key=lambda name: int(name.split("_")[1]))
+            seeds += [int(f["data"][d].attrs["seed"]) for d in demos]
+    return seeds
+
+
+def keep_first(path: Path, count: int) -> None:
+    """Rewrites a shard atomically keeping only its first ``count`` episodes."""
+    tmp = path.with_name(path.name + ".tmp")
+    with h5py.File(path, "r") as src, h5py.File(tmp, "w") as dst:
+        for key, value in src.attrs.items():
+            dst.attrs[key] = value
+        dst.attrs["kept"] = count
+        data = dst.create_group("data")
+        for i in range(count):
+            src.copy(src["data"][f"demo_{i}"], data, name=f"demo_{i}")
+    os.replace(tmp, path)

@@ -1,0 +1,169 @@
+"""Data collection: the HDF5 schema, resume after a kill, and backends that agree."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from morphgym import build_mjcf, mjcf_sha1
+from morphgym.collect import CollectConfig, collect
+from morphgym.dataset import FORMAT_VERSION, episode_seeds, shard_paths
+
+SIZE = 24  # tiny images keep collection fast
+
+PRIVILEGED = {"joints": 8, "ee": 9, "ee_goal": 7, "object": 7, "contact": 2, "cabinet": 2}
+
+
+def small(out, **kwargs):
+    kwargs = {
+        "task": "reach",
+        "episodes": 3,
+        "morph": "human",
+        "out": out,
+        "image_size": SIZE,
+        "unit_size": 2,
+        **kwargs,
+    }
+    return CollectConfig(**kwargs)
+
+
+def read_all(folder):
+    """Every episode's arrays and attributes, in dataset order."""
+    episodes = []
+    for path in shard_paths(folder):
+        with h5py.File(path, "r") as f:
+            for name in sorted(f["data"], key=lambda n: int(n.split("_")[1])):
+                g = f["data"][name]
+                episodes.append(
+                    {
+                        "seed": int(g.attrs["seed"]),
+                        "actions": g["actions"][:],
+                        "image": g["obs/image"][:],
+                        "joints": g["obs/privileged/joints"][:],
+                    }
+                )
+    return episodes
+
+
+def test_schema_round_trip(tmp_path):
+    """A collected shard follows docs/dataset.md: keys, shapes, dtypes, chunking and attributes."""
+    summary = collect(small(tmp_path, task="pick", morph="random", episodes=2))
+    assert summary["episodes"] == 2
+    paths = shard_paths(tmp_path)
+    assert paths and not list(tmp_path.glob("*.tmp"))
+    with h5py.File(paths[0], "r") as f:
+        assert f.attrs["format"] == "morphgym-dataset"
+        assert f.attrs["format_version"] == FORMAT_VERSION
+        assert f.attrs["env_id"] == "MorphPick-v0" and f.attrs["image_size"] == SIZE
+        g = f["data/demo_0"]
+        t = int(g.attrs["num_steps"])
+        assert g["obs/image"].shape == (t, SIZE, SIZE, 3) and g["obs/image"].dtype == np.uint8
+        assert g["obs/image"].chunks == (1, SIZE, SIZE, 3) and g["obs/image"].compression == "gzip"
+        for key, width in {"goal": 7, "task": 4, "morph": 7}.items():
+            assert g[f"obs/{key}"].shape == (t, width) and g[f"obs/{key}"].dtype == np.float32
+        for key, width in PRIVILEGED.items():
+            assert g[f"obs/privileged/{key}"].shape == (t, width)
+        assert g["actions"].shape == (t, 8) and g["actions"].dtype == np.float32
+        assert g["qpos"].dtype == np.float64 and g["qpos"].shape[0] == t
+        assert g.attrs["task"] == "pick" and bool(g.attrs["success"])
+        morph = g.attrs["morph"]
+        np.testing.assert_allclose(g["obs/morph"][0], morph, atol=1e-6)
+        assert g.attrs["mjcf_sha1"] == mjcf_sha1(morph, "pick")
+        assert len(build_mjcf(morph, "pick")) > 1000
+        np.testing.assert_allclose(np.linalg.norm(g["actions"][:, 3:7], axis=1), 1.0, atol=1e-5)
+    stored = json.loads((tmp_path / "summary.json").read_text())
+    assert stored["episodes"] == 2 and stored["attempts"] >= 2
+
+
+def test_rerun_resumes_without_repeating(tmp_path):
+    """A rerun with a larger N adds episodes and never repeats a seed."""
+    collect(small(tmp_path, episodes=2))
+    first = episode_seeds(tmp_path)
+    collect(small(tmp_path, episodes=5))
+    seeds = episode_seeds(tmp_path)
+    assert len(seeds) == 5 and len(set(seeds)) == 5 and seeds[:2] == first
+
+
+def test_settings_mismatch_is_refused(tmp_path):
+    """Collecting into a folder made with other settings is a clear error."""
+    collect(small(tmp_path, episodes=1))
+    with pytest.raises(ValueError, match="holds a dataset collected with"):
+        collect(small(tmp_path, episodes=1, seed=100))
+
+
+def test_bad_morph_spec():
+    """A --morph that is neither random, human nor JSON names what is expected."""
+    with pytest.raises(ValueError, match="not 'random', 'human' or JSON"):
+        CollectConfig(morph="tall")
+    with pytest.raises(ValueError, match="bicep delta"):
+        CollectConfig(morph='{"bicep": 2.0}')
+
+
+@pytest.mark.slow
+def test_killed_collection_resumes_to_exactly_n(tmp_path):
+    """SIGKILL mid-run, then the same command: exactly N valid episodes, as an uninterrupted run."""
+    args = [
+        sys.executable,
+        "-m",
+        "optimize.cli",
+        "collect",
+        "--task",
+        "reach",
+        "--episodes",
+        "8",
+        "--morph",
+        "human",
+        "--image-size",
+        str(SIZE),
+        "--unit-size",
+        "2",
+    ]
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [*args, "--out", str(killed)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    deadline = time.time() + 300
+    while time.time() < deadline and len(shard_paths(killed)) < 2:
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    partial = len(shard_paths(killed))
+    assert 2 <= partial and not (killed / "summary.json").exists()
+    subprocess.run([*args, "--out", str(killed)], check=True, capture_output=True)
+    clean = tmp_path / "clean"
+    subprocess.run([*args, "--out", str(clean)], check=True, capture_output=True)
+    resumed, reference = read_all(killed), read_all(clean)
+    assert len(resumed) == 8 and not list(killed.glob("*.tmp"))
+    assert [e["seed"] for e in resumed] == [e["seed"] for e in reference]
+    for a, b in zip(resumed, reference):
+        np.testing.assert_array_equal(a["actions"], b["actions"])
+        np.testing.assert_array_equal(a["image"], b["image"])
+
+
+@pytest.mark.slow
+def test_process_and_ray_backends_agree(tmp_path):
+    """Two process workers and a local Ray give the same episodes as one worker."""
+    serial = small(tmp_path / "serial", morph="random", task="pick", episodes=3)
+    collect(serial)
+    collect(small(tmp_path / "pool", morph="random", task="pick", episodes=3, workers=2))
+    collect(
+        small(tmp_path / "ray", morph="random", task="pick", episodes=3, workers=2, backend="ray")
+    )
+    reference = read_all(tmp_path / "serial")
+    assert len(reference) == 3
+    for other in ("pool", "ray"):
+        episodes = read_all(tmp_path / other)
+        assert [e["seed"] for e in episodes] == [e["seed"] for e in reference], other
+        for a, b in zip(episodes, reference):
+            np.testing.assert_array_equal(a["actions"], b["actions"])
+            np.testing.assert_array_equal(a["joints"], b["joints"])
+            np.testing.assert_array_equal(a["image"], b["image"])
