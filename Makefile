@@ -8,6 +8,7 @@ demo: setup
 	.venv/bin/magic demo
 
 test: setup
+	.venv/bin/ruff check . && .venv/bin/ruff format --check envs optimize tests/envs examples bench
 	.venv/bin/python -m pytest -q
 
 lint: setup

@@ -16,6 +16,7 @@ from morphgym.errors import (
     MorphgymError,
     MorphologyError,
 )
+from morphgym.experts import FAILURE_REASONS, Expert, make_expert
 from morphgym.mjcf import TASKS, build_mjcf, build_model, mjcf_sha1
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS, register_envs

@@ -1,8 +1,8 @@
-"""``magic demo``: renders the human design and random designs from both cameras and steps every env.
+"""``magic demo``: renders the human design and random designs from both cameras and runs every task.
 
-Writes, under the output folder: ``designs.png`` (onboard and overview view of each design at the reset
-of each task), one ``<design>.mp4`` per design (overview | onboard, side by side, every task in turn)
-and ``summary.json``.
+Each env is stepped by its scripted expert. Writes, under the output folder: ``designs.png`` (overview
+and onboard view of each design at the reset of each task), one ``<design>.mp4`` per design (overview |
+onboard, side by side, every task in turn) and ``summary.json`` (design, lengths, expert success).
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import numpy as np
 import tyro
 from tqdm import tqdm
 
+from morphgym.experts import make_expert
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
 
@@ -29,7 +30,7 @@ class DemoConfig:
 
     out: Annotated[Path, tyro.conf.arg(help="output folder")] = Path("runs/demo")
     random_designs: Annotated[int, tyro.conf.arg(help="random designs besides the human one")] = 2
-    steps: Annotated[int, tyro.conf.arg(help="env steps per task in each video")] = 60
+    steps: Annotated[int, tyro.conf.arg(help="most env steps per task in each video")] = 200
     image_size: Annotated[int, tyro.conf.arg(help="onboard image side [px]")] = 150
     seed: Annotated[int, tyro.conf.arg(help="seed of the designs and the episodes")] = 0
 
@@ -38,19 +39,6 @@ class DemoConfig:
             raise ValueError(
                 f"random_designs must be >= 0 and steps >= 1, got {self.random_designs}, {self.steps}"
             )
-
-
-def _smooth_random_actions(rng: np.random.Generator, n: int) -> np.ndarray:
-    """Random ee motions that wander smoothly (white noise would only jitter in place)."""
-    actions = np.zeros((n, 8), dtype=np.float32)
-    vel = np.zeros(3)
-    for t in range(n):
-        vel = 0.85 * vel + 0.15 * rng.uniform(-0.04, 0.04, size=3)
-        actions[t, :3] = vel
-        actions[t, 3] = 1.0
-        actions[t, 4:7] = rng.normal(0.0, 0.03, size=3)
-        actions[t, 7] = 1.0 if (t // 20) % 2 == 0 else 0.0
-    return actions
 
 
 def _side_by_side(overview: np.ndarray, onboard: np.ndarray) -> np.ndarray:
@@ -69,30 +57,41 @@ def run_demo(cfg: DemoConfig) -> Path:
     designs = {"human": Morphology.human()}
     designs.update({f"random{i}": Morphology.sample(rng) for i in range(cfg.random_designs)})
     tiles, summary = [], {}
-    bar = tqdm(total=len(designs) * len(ENV_IDS) * cfg.steps, desc="demo", unit="step")
+    bar = tqdm(total=len(designs) * len(ENV_IDS), desc="demo", unit="episode")
     t0 = time.perf_counter()
+    steps = 0
     for name, morph in designs.items():
-        frames, row = [], []
-        for env_id in ENV_IDS.values():
+        frames, row, outcome = [], [], {}
+        for task, env_id in ENV_IDS.items():
             env = gym.make(env_id, morph=morph, image_size=cfg.image_size, render_mode="rgb_array")
-            obs, _ = env.reset(seed=cfg.seed)
+            expert = make_expert(env)
+            obs, info = env.reset(seed=cfg.seed)
+            expert.reset(obs, info)
             overview = env.render()
             row.append(_side_by_side(overview[::2, ::2], obs["image"]))
-            for action in _smooth_random_actions(rng, cfg.steps):
-                obs, _, terminated, truncated, _ = env.step(action)
+            for _ in range(cfg.steps):
+                obs, _, terminated, truncated, info = env.step(expert.act(obs))
                 frames.append(_side_by_side(env.render(), obs["image"]))
-                bar.update()
+                steps += 1
                 if terminated or truncated:
                     break
+            outcome[task] = bool(info["is_success"])
+            bar.update()
+            bar.set_postfix(steps_per_s=f"{steps / (time.perf_counter() - t0):.0f}")
             env.close()
         tiles.append(np.concatenate(row, axis=1))
         video = cfg.out / f"{name}.mp4"
         imageio.mimwrite(video, frames, fps=20, macro_block_size=1)
-        summary[name] = {"morph": morph.to_dict(), "lengths": morph.lengths(), "video": video.name}
+        summary[name] = {
+            "morph": morph.to_dict(),
+            "lengths": morph.lengths(),
+            "expert_success": outcome,
+            "video": video.name,
+        }
+        print(f"demo: {name}: expert success {outcome}")
     bar.close()
     imageio.imwrite(cfg.out / "designs.png", np.concatenate(tiles, axis=0))
     wall = time.perf_counter() - t0
-    steps = len(designs) * len(ENV_IDS) * cfg.steps
     summary["_run"] = {"wall_s": wall, "steps_per_s": steps / wall}
     (cfg.out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(
