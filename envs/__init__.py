@@ -20,6 +20,7 @@ from morphgym.experts import FAILURE_REASONS, Expert, make_expert
 from morphgym.mjcf import TASKS, build_mjcf, build_model, mjcf_sha1
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS, register_envs
+from morphgym.vector import make_vec
 
 register_envs()
 
@@ -39,5 +40,6 @@ __all__ = [
     "build_mjcf",
     "build_model",
     "make_expert",
+    "make_vec",
     "mjcf_sha1",
 ]
