@@ -56,7 +56,7 @@ class IKController:
         cost = np.zeros(model.nv)
         cost[self.arm_dof] = 1e-3
         self._roll_idx = [i for i, n in enumerate(C.ARM_JOINT_NAMES) if n.endswith("roll")]
-        cost[self.arm_dof[self._roll_idx]] = 2e-2
+        cost[self.arm_dof[self._roll_idx]] = 5e-3
         self.posture_task = mink.PostureTask(model, cost=cost)
         velocities = {name: C.ARM_MAX_VELOCITY for name in C.ARM_JOINT_NAMES}
         self.limits: list[mink.Limit] = [
@@ -95,16 +95,23 @@ class IKController:
         return self.configuration.get_transform_frame_to_world("ee", "site")
 
     def _solve(self, iterations: int, dt: float) -> None:
+        tasks = [self.ee_task, self.posture_task]
         for _ in range(iterations):
             self._set_posture_target()
-            vel = mink.solve_ik(
-                self.configuration,
-                [self.ee_task, self.posture_task],
-                dt,
-                _SOLVER,
-                damping=1e-3,
-                limits=self.limits,
-            )
+            try:
+                vel = mink.solve_ik(
+                    self.configuration, tasks, dt, _SOLVER, 1e-3, limits=self.limits
+                )
+            except mink.NoSolutionFound:
+                # The collision constraints can be infeasible when a contact has already pushed the
+                # arm against an obstacle: then move under the joint limits alone, and hold still
+                # if even that fails.
+                try:
+                    vel = mink.solve_ik(
+                        self.configuration, tasks, dt, _SOLVER, 1e-3, limits=self.limits[:2]
+                    )
+                except mink.NoSolutionFound:
+                    vel = np.zeros(self.model.nv)
             self.configuration.integrate_inplace(vel, dt)
 
     def step(self, data: mujoco.MjData, dpos: np.ndarray, drot: np.ndarray) -> np.ndarray:
