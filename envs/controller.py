@@ -56,7 +56,7 @@ class IKController:
         cost = np.zeros(model.nv)
         cost[self.arm_dof] = 1e-3
         self._roll_idx = [i for i, n in enumerate(C.ARM_JOINT_NAMES) if n.endswith("roll")]
-        cost[self.arm_dof[self._roll_idx]] = 5e-3
+        cost[self.arm_dof[self._roll_idx]] = 2e-2
         self.posture_task = mink.PostureTask(model, cost=cost)
         velocities = {name: C.ARM_MAX_VELOCITY for name in C.ARM_JOINT_NAMES}
         self.limits: list[mink.Limit] = [

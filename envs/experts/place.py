@@ -31,7 +31,7 @@ class PlaceExpert(Expert):
             # The gripper turns horizontal on the way: turning in place near the body folds long
             # arms into their joint limits.
             Waypoint(
-                front, q, 0.0, speed=0.02, tol=0.015, angle_tol=0.08, timeout=90, name="carry"
+                front, q, 0.0, speed=0.03, tol=0.015, angle_tol=0.08, timeout=80, name="carry"
             ),
             Waypoint(inside, q, 0.0, speed=0.02, tol=0.012, angle_tol=0.08, name="insert"),
             Waypoint(inside, q, 1.0, tol=0.05, angle_tol=0.3, hold=6, timeout=20, name="release"),
