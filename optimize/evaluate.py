@@ -1,0 +1,194 @@
+"""The surrogate: success rate of a policy (or the scripted expert) on one design, from seeded episodes.
+
+Every design is scored on the same episode seeds (``seed, seed + 1, …``), so two designs are compared on
+the same goals, objects and doors (a paired comparison). The envs of one evaluation run side by side in
+a ``morphgym.make_vec`` vector env so that the policy acts on a batch of observations at once.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+import math
+import multiprocessing as mp
+from typing import Any, Literal
+
+import numpy as np
+
+import morphgym
+from morphgym.morphology import MorphLike, Morphology
+
+Mode = Literal["onboard", "privileged", "expert"]
+#: The paper's episodes per design: 500 reach episodes, 200 per manipulation sub-task.
+PAPER_EPISODES = {"reach": 500, "pick": 200, "place": 200, "close": 200}
+
+
+class EvaluationError(ValueError):
+    """A bad evaluator argument."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalResult:
+    """Outcome of :func:`evaluate`: success rate, its 95 % Wilson interval, per-episode outcomes."""
+
+    task: str
+    morph: tuple[float, ...]
+    mode: str
+    seeds: tuple[int, ...]
+    successes: tuple[bool, ...]
+    steps: tuple[int, ...]
+
+    @property
+    def success_rate(self) -> float:
+        return float(np.mean(self.successes)) if self.successes else 0.0
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        """95 % Wilson score interval of the success rate."""
+        n = len(self.successes)
+        if n == 0:
+            return (0.0, 1.0)
+        p, z = self.success_rate, 1.959963984540054
+        center = (p + z * z / (2 * n)) / (1 + z * z / n)
+        half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+        return (max(0.0, center - half), min(1.0, center + half))
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self) | {
+            "success_rate": self.success_rate,
+            "interval": list(self.interval),
+        }
+
+
+def _run_batch(
+    policy_path: str | None,
+    mode: Mode,
+    morph: tuple[float, ...],
+    task: str,
+    seeds: list[int],
+    image_size: int,
+    envs_per_worker: int,
+) -> list[tuple[int, bool, int]]:
+    """Episodes ``seeds`` on ``envs_per_worker`` envs stepped together; (seed, success, steps)."""
+    policy = None
+    if mode != "expert":
+        from prism import load_policy
+
+        policy = _POLICIES.get(policy_path) or _POLICIES.setdefault(
+            policy_path, load_policy(policy_path)
+        )
+    env_id = morphgym.ENV_IDS[task]
+    n = min(envs_per_worker, len(seeds))
+    vec = morphgym.make_vec(env_id, [morph] * n, image_size=image_size)
+    envs = vec.envs
+    experts = [morphgym.make_expert(e) for e in envs] if mode == "expert" else None
+    queue = list(seeds)
+    out: list[tuple[int, bool, int]] = []
+    slots: list[dict[str, Any] | None] = [None] * n
+    for i in range(n):
+        slots[i] = _start(envs[i], experts[i] if experts else None, queue.pop(0))
+    while any(s is not None for s in slots):
+        live = [i for i, s in enumerate(slots) if s is not None]
+        if policy is not None:
+            batch = _stack([slots[i]["obs"] for i in live])  # type: ignore[index]
+            actions = np.asarray(policy.act(batch, mode=mode))
+        else:
+            actions = np.stack([experts[i].act(slots[i]["obs"]) for i in live])  # type: ignore[index]
+        for action, i in zip(actions, live):
+            slot = slots[i]
+            assert slot is not None
+            obs, _, terminated, truncated, info = envs[i].step(action)
+            slot["obs"], slot["steps"] = obs, slot["steps"] + 1
+            if terminated or truncated:
+                out.append((slot["seed"], bool(info["is_success"]), slot["steps"]))
+                slots[i] = (
+                    _start(envs[i], experts[i] if experts else None, queue.pop(0))
+                    if queue
+                    else None
+                )
+    vec.close()
+    return out
+
+
+_POLICIES: dict[str | None, Any] = {}
+
+
+def _start(env: Any, expert: Any, seed: int) -> dict[str, Any]:
+    obs, info = env.reset(seed=seed)
+    if expert is not None:
+        expert.reset(obs, info)
+    return {"obs": obs, "seed": seed, "steps": 0}
+
+
+def _stack(observations: list[dict[str, Any]]) -> dict[str, Any]:
+    """A batch of observation dicts (nested) as one dict of stacked arrays."""
+    first = observations[0]
+    return {
+        k: _stack([o[k] for o in observations])
+        if isinstance(first[k], dict)
+        else np.stack([o[k] for o in observations])
+        for k in first
+    }
+
+
+def evaluate(
+    policy: str | None,
+    morph: MorphLike | None,
+    task: str,
+    episodes: int | None = None,
+    seed: int = 0,
+    mode: Mode = "onboard",
+    workers: int = 1,
+    envs_per_worker: int = 8,
+    image_size: int = 150,
+) -> EvalResult:
+    """Success rate of ``policy`` (a run folder or checkpoint) on design ``morph`` for ``task``.
+
+    Args:
+        policy: path of a PRISM run or checkpoint; ``None`` with ``mode="expert"``.
+        morph: the design (``None`` is the human design).
+        task: ``reach``, ``pick``, ``place`` or ``close``.
+        episodes: seeded episodes (default: the paper's 500 for reach, 200 otherwise).
+        seed: first episode seed; episode k uses ``seed + k`` for every design.
+        mode: ``onboard`` (π_R, camera), ``privileged`` (π_P) or ``expert`` (scripted, no policy).
+        workers: processes; each loads the policy once. Results do not depend on it.
+        envs_per_worker: envs stepped together per worker (the policy's batch).
+        image_size: onboard image side; must match the policy's training data.
+    """
+    if task not in morphgym.TASKS:
+        raise EvaluationError(f"unknown task {task!r}; valid tasks are {list(morphgym.TASKS)}")
+    if mode not in ("onboard", "privileged", "expert"):
+        raise EvaluationError(f"mode {mode!r} is not 'onboard', 'privileged' or 'expert'")
+    if (policy is None) != (mode == "expert"):
+        raise EvaluationError(
+            "give a policy for modes 'onboard'/'privileged' and none for 'expert'"
+        )
+    n = PAPER_EPISODES[task] if episodes is None else int(episodes)
+    if n < 1 or workers < 1 or envs_per_worker < 1:
+        raise EvaluationError(
+            f"episodes, workers, envs_per_worker must be >= 1 (got {n}, {workers}, {envs_per_worker})"
+        )
+    design = tuple(
+        Morphology.human().to_array() if morph is None else Morphology.from_any(morph).to_array()
+    )
+    seeds = list(range(seed, seed + n))
+    path = None if policy is None else str(policy)
+    args = (path, mode, design, task)
+    if workers == 1:
+        rows = _run_batch(*args, seeds, image_size, envs_per_worker)
+    else:
+        chunks = [seeds[i::workers] for i in range(workers)]
+        with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+            futures = [
+                pool.submit(_run_batch, *args, c, image_size, envs_per_worker) for c in chunks if c
+            ]
+            rows = [r for f in futures for r in f.result()]
+    rows.sort()
+    return EvalResult(
+        task=task,
+        morph=design,
+        mode=mode,
+        seeds=tuple(r[0] for r in rows),
+        successes=tuple(r[1] for r in rows),
+        steps=tuple(r[2] for r in rows),
+    )

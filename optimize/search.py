@@ -1,0 +1,263 @@
+"""The morphology search: Optuna maximises the surrogate success rate over the seven link deltas.
+
+The human-expert design is always the first trial (the baseline). Trials are asked in batches of
+``parallel``, evaluated in that many processes, and told as each finishes, so a killed run loses no
+finished trial and a rerun of the same command resumes the study. The storage defaults to Optuna's
+journal file in the output folder (safe for several processes, unlike SQLite's "database is locked");
+an RDB URL (``postgresql://…``) lets many machines share one study.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+import json
+import multiprocessing as mp
+import time
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import optuna
+import tyro
+from tqdm import tqdm
+
+from morphgym import DELTA_RANGES, LINKS, Morphology
+from optimize.evaluate import evaluate
+
+TASK_GROUPS: dict[str, tuple[str, ...]] = {
+    "reach": ("reach",),
+    "manipulation": ("pick", "place", "close"),
+    "all": ("reach", "pick", "place", "close"),
+}
+Objective = Callable[[Morphology], float]
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchConfig:
+    """Search link deltas that maximise the surrogate success rate."""
+
+    policy: Annotated[Path | None, tyro.conf.arg(help="PRISM run or checkpoint (π_R / π_P)")] = None
+    task: Annotated[
+        Literal["reach", "manipulation", "all"], tyro.conf.arg(help="tasks averaged per design")
+    ] = "reach"
+    objective: Annotated[
+        Literal["onboard", "privileged", "expert"],
+        tyro.conf.arg(help="π_R (paper), π_P (experiment C) or the scripted expert (no policy)"),
+    ] = "onboard"
+    budget: Annotated[int, tyro.conf.arg(help="designs evaluated in total")] = 20
+    parallel: Annotated[int, tyro.conf.arg(help="designs evaluated at once (processes)")] = 1
+    sampler: Annotated[
+        Literal["tpe", "gp", "cmaes", "random"], tyro.conf.arg(help="Optuna sampler")
+    ] = "tpe"
+    episodes: Annotated[int, tyro.conf.arg(help="seeded episodes per design and task")] = 20
+    top_k: Annotated[int, tyro.conf.arg(help="best designs re-evaluated before naming one")] = 3
+    top_k_episodes: Annotated[int, tyro.conf.arg(help="episodes of the re-evaluation")] = 60
+    storage: Annotated[
+        str | None, tyro.conf.arg(help="Optuna storage URL; default: journal file in --out")
+    ] = None
+    study: Annotated[str, tyro.conf.arg(help="study name")] = "magic"
+    out: Annotated[Path, tyro.conf.arg(help="output folder")] = Path("runs/search")
+    seed: Annotated[int, tyro.conf.arg(help="sampler seed and first episode seed")] = 0
+    image_size: Annotated[int, tyro.conf.arg(help="onboard image side; match the policy")] = 150
+
+    def __post_init__(self) -> None:
+        if (self.policy is None) != (self.objective == "expert"):
+            raise ValueError(
+                "--policy is needed for objectives onboard/privileged, and not for expert"
+            )
+        for name in ("budget", "parallel", "episodes", "top_k_episodes"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+
+def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:
+    samplers = {
+        "tpe": lambda: optuna.samplers.TPESampler(seed=seed, n_startup_trials=5),
+        "gp": lambda: optuna.samplers.GPSampler(seed=seed),
+        "cmaes": lambda: optuna.samplers.CmaEsSampler(seed=seed),
+        "random": lambda: optuna.samplers.RandomSampler(seed=seed),
+    }
+    if name not in samplers:
+        raise ValueError(f"unknown sampler {name!r}; valid samplers are {sorted(samplers)}")
+    return samplers[name]()
+
+
+def open_study(cfg: SearchConfig) -> optuna.Study:
+    """Creates or loads the study named ``cfg.study`` in its storage."""
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    if cfg.storage is None:
+        path = str(cfg.out / "study.journal")
+        storage: Any = optuna.storages.JournalStorage(
+            optuna.storages.journal.JournalFileBackend(path)
+        )
+    else:
+        storage = cfg.storage
+    return optuna.create_study(
+        study_name=cfg.study,
+        storage=storage,
+        direction="maximize",
+        sampler=make_sampler(cfg.sampler, cfg.seed),
+        load_if_exists=True,
+    )
+
+
+def surrogate(cfg: SearchConfig, morph: Morphology, episodes: int) -> dict[str, float]:
+    """Success rate per task of the configured policy (or expert) on one design."""
+    policy = None if cfg.policy is None else str(cfg.policy)
+    return {
+        task: evaluate(
+            policy,
+            morph,
+            task,
+            episodes=episodes,
+            seed=cfg.seed,
+            mode=cfg.objective,
+            image_size=cfg.image_size,
+        ).success_rate
+        for task in TASK_GROUPS[cfg.task]
+    }
+
+
+def _score(cfg: SearchConfig, deltas: dict[str, float], objective: Objective | None) -> dict:
+    morph = Morphology.from_any(deltas)
+    if objective is not None:
+        return {"value": float(objective(morph)), "per_task": {}}
+    per_task = surrogate(cfg, morph, cfg.episodes)
+    return {"value": float(np.mean(list(per_task.values()))), "per_task": per_task}
+
+
+def _suggest(trial: optuna.Trial) -> dict[str, float]:
+    return {link: trial.suggest_float(link, *DELTA_RANGES[link]) for link in LINKS}
+
+
+def search(cfg: SearchConfig, objective: Objective | None = None) -> dict[str, Any]:
+    """Runs (or resumes) the study to ``cfg.budget`` finished trials; returns the best designs.
+
+    ``objective`` replaces the surrogate (a function of the design; used by tests and for cheap
+    objectives); it must be picklable when ``parallel > 1``.
+    """
+    study = open_study(cfg)
+    if not study.trials:
+        study.enqueue_trial(Morphology.human().to_dict(), user_attrs={"baseline": "human"})
+    finished = [t for t in study.trials if t.state.is_finished()]
+    todo = cfg.budget - len(finished)
+    if finished:
+        print(
+            f"search: resuming study {cfg.study!r}, {len(finished)} trial(s) done, {max(todo, 0)} to go"
+        )
+    bar = tqdm(total=cfg.budget, initial=len(finished), desc=f"search {cfg.task}", unit="design")
+    t0 = time.perf_counter()
+    ctx = mp.get_context("spawn")
+    with (
+        cf.ProcessPoolExecutor(cfg.parallel, mp_context=ctx)
+        if cfg.parallel > 1
+        else _Inline() as pool
+    ):
+        running: dict[cf.Future, optuna.Trial] = {}
+        while todo > 0 or running:
+            while todo > 0 and len(running) < cfg.parallel:
+                trial = study.ask()
+                running[pool.submit(_score, cfg, _suggest(trial), objective)] = trial
+                todo -= 1
+            done, _ = cf.wait(list(running), return_when=cf.FIRST_COMPLETED)
+            for future in done:
+                trial = running.pop(future)
+                try:
+                    result = future.result()
+                except Exception as exc:
+                    trial.set_user_attr("error", "".join(traceback.format_exception(exc))[-2000:])
+                    study.tell(trial, state=optuna.trial.TrialState.FAIL)
+                else:
+                    trial.set_user_attr("per_task", result["per_task"])
+                    study.tell(trial, result["value"])
+                bar.update()
+                best = (
+                    study.best_value
+                    if any(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
+                    else float("nan")
+                )
+                bar.set_postfix(
+                    best=f"{best:.3f}",
+                    designs_per_min=f"{bar.n / ((time.perf_counter() - t0) / 60):.1f}",
+                )
+    bar.close()
+    return summarize(cfg, study, objective)
+
+
+class _Inline:
+    """A one-worker stand-in for an executor: runs each job when submitted."""
+
+    def __enter__(self) -> _Inline:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def submit(self, fn: Callable, *args: Any) -> cf.Future:
+        future: cf.Future = cf.Future()
+        try:
+            future.set_result(fn(*args))
+        except Exception as exc:
+            future.set_exception(exc)
+        return future
+
+
+def summarize(
+    cfg: SearchConfig, study: optuna.Study, objective: Objective | None
+) -> dict[str, Any]:
+    """Re-evaluates the top-k designs with more episodes and writes ``best.json``."""
+    complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    complete.sort(key=lambda t: t.value, reverse=True)
+    human = next((t for t in complete if t.user_attrs.get("baseline") == "human"), None)
+    rows = []
+    for trial in complete[: cfg.top_k]:
+        morph = Morphology.from_any({k: trial.params[k] for k in LINKS})
+        if objective is None:
+            per_task = surrogate(cfg, morph, cfg.top_k_episodes)
+            value = float(np.mean(list(per_task.values())))
+        else:
+            per_task, value = {}, float(objective(morph))
+        rows.append(
+            {
+                "trial": trial.number,
+                "search_value": trial.value,
+                "value": value,
+                "per_task": per_task,
+                "morph": morph.to_dict(),
+                "lengths": morph.lengths(),
+            }
+        )
+    rows.sort(key=lambda r: r["value"], reverse=True)
+    summary = {
+        "study": cfg.study,
+        "task": cfg.task,
+        "objective": cfg.objective,
+        "trials": len(study.trials),
+        "complete": len(complete),
+        "failed": sum(t.state == optuna.trial.TrialState.FAIL for t in study.trials),
+        "human": None
+        if human is None
+        else {
+            "trial": human.number,
+            "value": human.value,
+            "per_task": human.user_attrs.get("per_task", {}),
+        },
+        "top_k": rows,
+        "best": rows[0] if rows else None,
+    }
+    (cfg.out / "best.json").write_text(json.dumps(summary, indent=2))
+    if rows:
+        print(
+            f"search: best design {rows[0]['morph']} scores {rows[0]['value']:.3f}"
+            + (f" (human {human.value:.3f})" if human else "")
+        )
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    cfg = tyro.cli(SearchConfig, args=argv, prog="magic optimize")
+    search(cfg)
+    return 0

@@ -1,0 +1,130 @@
+"""The surrogate evaluator and the morphology search."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import optuna
+import pytest
+
+from morphgym import DELTA_RANGES, LINKS, Morphology
+from optimize.evaluate import evaluate
+from optimize.search import SearchConfig, open_study, search
+
+TARGET = np.array([0.1, 0.2, 0.3, 0.0, -0.1, 0.1, 0.05])
+
+
+def synthetic(morph: Morphology) -> float:
+    """A cheap objective with its optimum at TARGET."""
+    return -float(np.sum((morph.to_array() - TARGET) ** 2))
+
+
+def flaky(morph: Morphology) -> float:
+    """Fails for long biceps."""
+    if morph.bicep > 0.2:
+        raise RuntimeError("simulated crash")
+    return morph.torso
+
+
+def test_search_finds_synthetic_optimum(tmp_path):
+    """TPE over the paper's space gets close to the optimum of a synthetic objective."""
+    cfg = SearchConfig(objective="expert", budget=60, out=tmp_path, top_k=1)
+    summary = search(cfg, objective=synthetic)
+    best = np.array([summary["best"]["morph"][k] for k in LINKS])
+    assert np.abs(best - TARGET).max() < 0.12, best
+    assert summary["best"]["value"] > -0.02
+
+
+def test_human_first_and_resume(tmp_path):
+    """Trial 0 is the human design; a rerun with a larger budget keeps the finished trials."""
+    cfg = SearchConfig(objective="expert", budget=4, out=tmp_path, sampler="random")
+    search(cfg, objective=synthetic)
+    first = [t.params for t in open_study(cfg).trials]
+    assert all(v == 0.0 for v in first[0].values())
+    search(
+        SearchConfig(objective="expert", budget=7, out=tmp_path, sampler="random"),
+        objective=synthetic,
+    )
+    trials = open_study(cfg).trials
+    assert len(trials) == 7 and [t.params for t in trials[:4]] == first
+    for t in trials:
+        for link, (lo, hi) in DELTA_RANGES.items():
+            assert lo <= t.params[link] <= hi
+
+
+def test_failed_trial_is_recorded(tmp_path):
+    """A trial whose evaluation raises is stored as FAIL with its error; the study goes on."""
+    cfg = SearchConfig(objective="expert", budget=12, out=tmp_path, sampler="random")
+    summary = search(cfg, objective=flaky)
+    failed = [t for t in open_study(cfg).trials if t.state == optuna.trial.TrialState.FAIL]
+    assert failed and summary["failed"] == len(failed)
+    assert "simulated crash" in failed[0].user_attrs["error"]
+
+
+def test_evaluator_is_paired_and_deterministic():
+    """Same seeds for every design; serial equals parallel; the interval brackets the rate."""
+    a = evaluate(None, None, "reach", episodes=4, mode="expert", image_size=24, envs_per_worker=2)
+    b = evaluate(
+        None, None, "reach", episodes=4, mode="expert", image_size=24, workers=2, envs_per_worker=1
+    )
+    c = evaluate(None, Morphology(bicep=0.2), "reach", episodes=4, mode="expert", image_size=24)
+    assert a == b and a.seeds == c.seeds == (0, 1, 2, 3)
+    lo, hi = a.interval
+    assert lo <= a.success_rate <= hi and a.success_rate == 1.0
+
+
+def test_bad_evaluator_arguments():
+    """Bad task, mode or missing policy name what is expected."""
+    with pytest.raises(ValueError, match="unknown task"):
+        evaluate(None, None, "stack", mode="expert")
+    with pytest.raises(ValueError, match="give a policy"):
+        evaluate(None, None, "reach", mode="onboard")
+    with pytest.raises(ValueError, match="--policy is needed"):
+        SearchConfig(objective="onboard")
+
+
+@pytest.mark.slow
+def test_killed_study_resumes(tmp_path):
+    """SIGKILL mid-study, then the same command: no finished trial lost, budget reached."""
+    args = [
+        sys.executable,
+        "-m",
+        "optimize.cli",
+        "optimize",
+        "--objective",
+        "expert",
+        "--task",
+        "reach",
+        "--budget",
+        "6",
+        "--episodes",
+        "2",
+        "--image-size",
+        "24",
+        "--top-k",
+        "1",
+        "--top-k-episodes",
+        "2",
+        "--out",
+        str(tmp_path),
+    ]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    cfg = SearchConfig(objective="expert", out=tmp_path)
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        if (tmp_path / "study.journal").exists():
+            done = [t for t in open_study(cfg).trials if t.state.is_finished()]
+            if len(done) >= 2:
+                break
+        time.sleep(0.5)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = {t.number: t.params for t in open_study(cfg).trials if t.state.is_finished()}
+    assert len(before) >= 2
+    subprocess.run(args, check=True, capture_output=True)
+    after = [t for t in open_study(cfg).trials if t.state.is_finished()]
+    assert len(after) >= 6
+    assert all(before[n] == t.params for t in after if (n := t.number) in before)
