@@ -1,1 +1,51 @@
-"""prism: the PRISM trainer and the MAGIC policy (in progress)."""
+"""prism: PRISM training (privileged single-stage learning via latent alignment) of MAGIC policies.
+
+Reads the demonstration datasets `morphgym` writes and takes observations as arrays; it never
+imports the simulator.
+
+    from prism import PRISMConfig, Trainer, load_policy
+    Trainer(PRISMConfig(out="runs/pick", steps=2000)).fit("data/pick")
+    policy = load_policy("runs/pick")
+    action = policy.act(obs, mode="onboard")
+"""
+
+from prism.augment import augment_images
+from prism.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
+from prism.config import AugmentConfig, ModelConfig, PRISMConfig
+from prism.data import PrismDataset, StepBatchSampler
+from prism.errors import CheckpointError, ConfigError, DatasetError, ObservationError, PrismError
+from prism.losses import align_loss, alignment_distance, bc_loss, quaternion_angle
+from prism.model import MagicModel
+from prism.policy import Policy, load_policy
+from prism.schema import PRIVILEGED_KEYS, TASKS, flatten_privileged
+from prism.stats import Statistics
+from prism.trainer import Trainer
+
+__all__ = [
+    "PRIVILEGED_KEYS",
+    "TASKS",
+    "AugmentConfig",
+    "Checkpoint",
+    "CheckpointError",
+    "ConfigError",
+    "DatasetError",
+    "MagicModel",
+    "ModelConfig",
+    "ObservationError",
+    "PRISMConfig",
+    "Policy",
+    "PrismDataset",
+    "PrismError",
+    "Statistics",
+    "StepBatchSampler",
+    "Trainer",
+    "align_loss",
+    "alignment_distance",
+    "augment_images",
+    "bc_loss",
+    "flatten_privileged",
+    "load_checkpoint",
+    "load_policy",
+    "quaternion_angle",
+    "save_checkpoint",
+]

@@ -1,0 +1,220 @@
+"""Configuration of a PRISM run: one frozen dataclass per concern, validated on construction.
+
+`PRISMConfig` is the single object the `Trainer` takes; the `magic train` options are generated
+from it (nested fields become `--model.image-encoder`, `--augment.prob`, …).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, get_args
+
+from prism.errors import ConfigError
+
+Regime = Literal["prism", "two-stage", "onboard-bc", "privileged-bc"]
+ImageEncoderName = Literal["small", "wide"]
+AlignLossName = Literal["huber", "mse"]
+StopGradient = Literal["none", "onboard", "privileged"]
+
+_DEVICE = re.compile(r"^(auto|cpu|mps|cuda(:\d+)?)$")
+
+
+def _check_choice(name: str, value: object, choices: object) -> None:
+    valid = get_args(choices)
+    if value not in valid:
+        raise ConfigError(f"{name}={value!r} is not one of {list(valid)}")
+
+
+def _check_positive(name: str, value: float, *, allow_zero: bool = False) -> None:
+    if not (value >= 0 if allow_zero else value > 0):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ConfigError(f"{name}={value!r} must be {bound}")
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Sizes of the encoders R, P, M and of the policy head π."""
+
+    image_encoder: ImageEncoderName = "small"
+    """CNN of encoder R: `small` (4 conv layers, 16–64 channels; trains on a CPU) or `wide`
+    (5 conv layers, 32–256 channels with GroupNorm; for a GPU)."""
+    embed_dim: int = 64
+    """Width of the unit embeddings z_R and z_P."""
+    morph_dim: int = 16
+    """Width of the unit morphology embedding z_M."""
+    hidden_dim: int = 256
+    """Width of the hidden layers of the MLPs (P, M, the goal/task branch of R, π)."""
+
+    def __post_init__(self) -> None:
+        _check_choice("model.image_encoder", self.image_encoder, ImageEncoderName)
+        for name in ("embed_dim", "morph_dim", "hidden_dim"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ConfigError(f"model.{name}={value!r} must be an integer >= 1")
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """Occlusion augmentation of the onboard images (paper: Cutout or CoarseDropout, p = 0.5)."""
+
+    prob: float = 0.5
+    """Probability that a training image is augmented (0 turns augmentation off; `Policy.act`
+    never augments); an augmented image gets Cutout or CoarseDropout, each with probability 1/2."""
+    cutout_size: float = 0.2
+    """Cutout: side of the one square patch, as a fraction of the image side; filled with gray."""
+    dropout_p: float = 0.05
+    """CoarseDropout: probability that a cell of the coarse grid is dropped (set to black)."""
+    dropout_size: float = 0.1
+    """CoarseDropout: side of a grid cell, as a fraction of the image side."""
+
+    def __post_init__(self) -> None:
+        for name in ("prob", "dropout_p"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ConfigError(f"augment.{name}={value!r} must lie in [0, 1]")
+        for name in ("cutout_size", "dropout_size"):
+            value = getattr(self, name)
+            if not 0.0 < value <= 1.0:
+                raise ConfigError(f"augment.{name}={value!r} must lie in (0, 1]")
+
+
+@dataclass(frozen=True)
+class PRISMConfig:
+    """A PRISM training run: regime, losses, optimisation, run folder and logging."""
+
+    out: Path = Path("runs/prism")
+    """Run folder: config.json, stats.json, checkpoint.pt and metrics.jsonl are written here."""
+    regime: Regime = "prism"
+    """`prism`: single stage, L = BC(π_R) + align(z_R, z_P) + BC(π_P); `two-stage`: train π_P,
+    then the onboard student against the frozen teacher; `onboard-bc`: BC(π_R) only;
+    `privileged-bc`: BC(π_P) only."""
+    steps: int = 2000
+    """Number of optimiser steps (in total, over both stages for `two-stage`)."""
+    teacher_steps: int = 0
+    """`two-stage` only: steps of stage I (teacher π_P); 0 = half of `steps`."""
+    batch_size: int = 64
+    """Samples per step."""
+    lr: float = 3e-4
+    """Adam learning rate (paper: 3e-4)."""
+    seed: int = 0
+    """Seed of the initial weights, the sample order and the augmentation."""
+    weight_bc_onboard: float = 1.0
+    """Weight of BC(π_R, â)."""
+    weight_align: float = 1.0
+    """Weight of L_align(z_R, z_P)."""
+    weight_bc_privileged: float = 1.0
+    """Weight of BC(π_P, â)."""
+    align_loss: AlignLossName = "huber"
+    """Alignment loss: `huber` (paper) or `mse`."""
+    huber_delta: float = 1.0
+    """Threshold of the Huber loss."""
+    stop_gradient: StopGradient = "none"
+    """`onboard`: align(sg(z_R), z_P), only P moves; `privileged`: align(z_R, sg(z_P)), only R
+    moves; `none`: both."""
+    model: ModelConfig = field(default_factory=ModelConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    device: str = "auto"
+    """`auto` (CUDA when present, else CPU), `cpu`, `cuda`, `cuda:N` or `mps`."""
+    amp: bool = True
+    """Mixed precision (bfloat16 autocast) on CUDA; ignored elsewhere."""
+    num_workers: int = 2
+    """DataLoader worker processes (0 = load in the training process)."""
+    num_threads: int = 0
+    """torch intra-op CPU threads; 0 keeps torch's default."""
+    log_every: int = 10
+    """Steps between two lines of metrics.jsonl."""
+    checkpoint_every: int = 500
+    """Steps between two checkpoints (one is always written at the end); 0 = only at the end."""
+    resume: bool = False
+    """Continue the run in `out` from its checkpoint; without it an existing run is an error."""
+    progress: bool = True
+    """Show a progress bar."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "out", Path(self.out))
+        _check_choice("regime", self.regime, Regime)
+        _check_choice("align_loss", self.align_loss, AlignLossName)
+        _check_choice("stop_gradient", self.stop_gradient, StopGradient)
+        if not _DEVICE.match(str(self.device)):
+            raise ConfigError(
+                f"device={self.device!r} is not one of 'auto', 'cpu', 'cuda', 'cuda:N', 'mps'"
+            )
+        for name in ("steps", "batch_size", "log_every"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise ConfigError(f"{name}={value!r} must be an integer >= 1")
+        for name in ("teacher_steps", "num_workers", "num_threads", "checkpoint_every"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 0:
+                raise ConfigError(f"{name}={value!r} must be an integer >= 0")
+        _check_positive("lr", self.lr)
+        _check_positive("huber_delta", self.huber_delta)
+        for name in ("weight_bc_onboard", "weight_align", "weight_bc_privileged"):
+            _check_positive(name, getattr(self, name), allow_zero=True)
+        if self.regime == "prism" and (
+            self.weight_bc_onboard + self.weight_align + self.weight_bc_privileged == 0
+        ):
+            raise ConfigError("regime 'prism' needs at least one loss weight > 0; all are 0")
+        if self.regime == "two-stage" and self.steps < 2:
+            raise ConfigError(
+                f"regime 'two-stage' needs steps >= 2 (one per stage), got {self.steps}"
+            )
+        if self.regime == "two-stage" and self.teacher_steps >= self.steps:
+            raise ConfigError(
+                f"teacher_steps={self.teacher_steps} must be < steps={self.steps} for 'two-stage'"
+            )
+        if not isinstance(self.model, ModelConfig):
+            raise ConfigError(f"model must be a ModelConfig, got {type(self.model).__name__}")
+        if not isinstance(self.augment, AugmentConfig):
+            raise ConfigError(
+                f"augment must be an AugmentConfig, got {type(self.augment).__name__}"
+            )
+
+    @property
+    def stage_one_steps(self) -> int:
+        """Steps of stage I of `two-stage` (0 for the other regimes)."""
+        if self.regime != "two-stage":
+            return 0
+        return self.teacher_steps or self.steps // 2
+
+    @property
+    def uses_onboard(self) -> bool:
+        """Whether the regime trains the onboard branch (encoder R)."""
+        return self.regime != "privileged-bc"
+
+    @property
+    def uses_privileged(self) -> bool:
+        """Whether the regime trains the privileged branch (encoder P)."""
+        return self.regime != "onboard-bc"
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-serialisable dict (paths as strings)."""
+        data = dataclasses.asdict(self)
+        data["out"] = str(self.out)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> PRISMConfig:
+        """Inverse of `to_dict`; unknown keys are an error (a foreign or newer config)."""
+        data = dict(data)
+        nested = {"model": ModelConfig, "augment": AugmentConfig}
+        for name, kind in nested.items():
+            if name in data:
+                data[name] = _build(kind, data[name], prefix=f"{name}.")
+        return _build(cls, data)
+
+
+def _build(cls: type, data: Any, prefix: str = "") -> Any:
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{prefix or 'config'} must be a mapping, got {type(data).__name__}")
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ConfigError(
+            f"unknown config keys {[prefix + k for k in unknown]}; valid: {sorted(names)}"
+        )
+    return cls(**data)

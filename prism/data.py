@@ -1,0 +1,305 @@
+"""Reading the demonstration dataset (`docs/dataset.md`) for training.
+
+`PrismDataset` gives random access to every step of every episode of any number of HDF5 shards.
+The low-dimensional arrays (≈ 250 bytes a step) are read into memory once, when the dataset is
+built: the statistics need them anyway, and a batch of them is then one fancy-indexing gather.
+Images stay on disk and are read per sample from files each DataLoader worker opens lazily for
+itself (`cache_images=True` loads them into memory too, for small sets).
+
+Indexing with an int gives one sample, with a sequence of ints a whole batch: the `Trainer` hands a
+`StepBatchSampler` to a `DataLoader` with `batch_size=None`, so a worker builds a batch in one call.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+import torch
+
+from prism.errors import DatasetError
+from prism.schema import (
+    ACTION_DIM,
+    DATASET_FORMAT,
+    DATASET_FORMAT_VERSION,
+    LOWDIM_WIDTHS,
+    PRIVILEGED_KEYS,
+)
+from prism.stats import Statistics
+
+Batch = dict[str, np.ndarray]
+"""Arrays by key: `image` (…, H, W, 3) uint8 and `goal`, `task`, `morph`, `privileged`, `action`
+(…, width) float32, with a leading batch axis B for a batch."""
+
+_EPISODE = re.compile(r"^demo_(\d+)$")
+_WIDTHS = {**LOWDIM_WIDTHS, "action": ACTION_DIM}
+_LOWDIM_PATHS = {
+    "goal": ["obs/goal"],
+    "task": ["obs/task"],
+    "morph": ["obs/morph"],
+    "privileged": [f"obs/privileged/{key}" for key in PRIVILEGED_KEYS],
+    "action": ["actions"],
+}
+
+
+def dataset_files(source: str | Path | Sequence[str | Path]) -> list[Path]:
+    """The shard files of a dataset: every `*.hdf5` of a folder (sorted by name), or given files.
+
+    Raises:
+        DatasetError: a path does not exist, or no shard is found.
+    """
+    sources = [source] if isinstance(source, str | Path) else list(source)
+    files: list[Path] = []
+    for item in map(Path, sources):
+        if item.is_dir():
+            files.extend(sorted(p for p in item.glob("*.hdf5") if p.is_file()))
+        elif item.is_file():
+            files.append(item)
+        else:
+            raise DatasetError(f"dataset path {str(item)!r} does not exist")
+    if not files:
+        raise DatasetError(f"no *.hdf5 shard found in {[str(s) for s in sources]}")
+    return files
+
+
+def _episode_names(f: h5py.File, path: Path) -> list[str]:
+    if "data" not in f:
+        raise DatasetError(f"{path}: no /data group")
+    names = list(f["data"].keys())
+    bad = [n for n in names if not _EPISODE.match(n)]
+    if bad:
+        raise DatasetError(f"{path}: episode groups must be named demo_<k>, found {bad[:3]}")
+    return sorted(names, key=lambda n: int(n[len("demo_") :]))
+
+
+def _attribute(node: h5py.HLObject, name: str) -> Any:
+    """An HDF5 attribute as a plain Python value (None when absent)."""
+    value = node.attrs.get(name)
+    if isinstance(value, np.generic):
+        value = value.item()
+    return value.decode() if isinstance(value, bytes) else value
+
+
+def _check_root(f: h5py.File, path: Path) -> int:
+    """Check the root attributes; return the image size [px]."""
+    fmt = _attribute(f, "format")
+    if fmt != DATASET_FORMAT:
+        raise DatasetError(f"{path}: format attribute is {fmt!r}, expected {DATASET_FORMAT!r}")
+    version = _attribute(f, "format_version")
+    if version != DATASET_FORMAT_VERSION:
+        raise DatasetError(
+            f"{path}: format_version {version!r} is not supported; this reader reads version "
+            f"{DATASET_FORMAT_VERSION}"
+        )
+    size = _attribute(f, "image_size")
+    if not isinstance(size, int) or size < 1:
+        raise DatasetError(f"{path}: image_size attribute is {size!r}, expected an int >= 1")
+    return size
+
+
+def _read_episode(group: h5py.Group, where: str, size: int) -> tuple[int, dict[str, np.ndarray]]:
+    """Check an episode against the schema; return T and its low-dim arrays (T, width)."""
+    steps = _attribute(group, "num_steps")
+    if not isinstance(steps, int) or steps < 0:
+        raise DatasetError(f"{where}: num_steps attribute is {steps!r}, expected an int >= 0")
+    arrays: dict[str, np.ndarray] = {}
+    for name, paths in _LOWDIM_PATHS.items():
+        parts = []
+        for path in paths:
+            if path not in group:
+                raise DatasetError(f"{where}: dataset {path!r} is missing")
+            parts.append(np.asarray(group[path], dtype=np.float32))
+        arrays[name] = np.concatenate(parts, axis=-1) if len(parts) > 1 else parts[0]
+        if arrays[name].shape != (steps, _WIDTHS[name]):
+            raise DatasetError(
+                f"{where}: {name} has shape {arrays[name].shape}, expected ({steps}, "
+                f"{_WIDTHS[name]}) (num_steps = {steps})"
+            )
+    if "obs/image" not in group:
+        raise DatasetError(f"{where}: dataset 'obs/image' is missing")
+    image = group["obs/image"]
+    if image.shape != (steps, size, size, 3) or image.dtype != np.uint8:
+        raise DatasetError(
+            f"{where}: obs/image is {image.dtype} {image.shape}, expected uint8 "
+            f"({steps}, {size}, {size}, 3)"
+        )
+    return steps, arrays
+
+
+class PrismDataset(torch.utils.data.Dataset):
+    """Every step of every (successful) episode of a dataset, as training samples.
+
+    Args:
+        source: a dataset folder (every `*.hdf5` in it, sorted by name), one shard file, or a list.
+        cache_images: read all images into memory now (for small sets; N·H·W·3 bytes).
+        load_images: return images; `False` skips them (for `privileged-bc`).
+        successful_only: skip episodes whose `success` attribute is false.
+
+    Raises:
+        DatasetError: a file or episode does not follow `docs/dataset.md`, the shards disagree on
+            the image size, or no step is left.
+    """
+
+    def __init__(
+        self,
+        source: str | Path | Sequence[str | Path],
+        *,
+        cache_images: bool = False,
+        load_images: bool = True,
+        successful_only: bool = True,
+    ) -> None:
+        self.files = dataset_files(source)
+        self.load_images = load_images
+        self.image_size = 0
+        self._episodes: list[tuple[int, str]] = []  # (file index, group path)
+        lowdim: dict[str, list[np.ndarray]] = {name: [] for name in _LOWDIM_PATHS}
+        lengths: list[int] = []
+        for file_index, path in enumerate(self.files):
+            try:
+                f = h5py.File(path, "r")
+            except OSError as err:
+                raise DatasetError(f"{path}: not a readable HDF5 file ({err})") from err
+            with f:
+                size = _check_root(f, path)
+                if self.image_size and size != self.image_size:
+                    raise DatasetError(
+                        f"{path}: image_size {size} differs from {self.image_size} of "
+                        f"{self.files[0]}; one dataset holds one image size"
+                    )
+                self.image_size = size
+                for name in _episode_names(f, path):
+                    group = f["data"][name]
+                    if successful_only and _attribute(group, "success") is False:
+                        continue
+                    steps, arrays = _read_episode(group, f"{path}:/data/{name}", size)
+                    if steps == 0:
+                        continue
+                    self._episodes.append((file_index, f"data/{name}/obs/image"))
+                    lengths.append(steps)
+                    for key, value in arrays.items():
+                        lowdim[key].append(value)
+        if not lengths:
+            raise DatasetError(f"no (successful) step in {[str(p) for p in self.files]}")
+        # Low-dimensional arrays of all N samples: (N, width) float32 by key.
+        self.lowdim = {k: np.ascontiguousarray(np.concatenate(v)) for k, v in lowdim.items()}
+        self._episode_of = np.repeat(np.arange(len(lengths), dtype=np.int64), lengths)  # (N,)
+        starts = np.cumsum([0, *lengths[:-1]])
+        self._step_of = np.arange(len(self)) - np.repeat(starts, lengths)  # (N,)
+        self._pid = os.getpid()
+        self._handles: dict[int, h5py.File] = {}
+        self._images: dict[int, h5py.Dataset] = {}
+        self._cache: np.ndarray | None = None
+        if cache_images and load_images:
+            self._cache = self._read_images(np.arange(len(self)))
+            self._close()
+
+    @property
+    def num_episodes(self) -> int:
+        """Number of episodes read."""
+        return len(self._episodes)
+
+    def __len__(self) -> int:
+        return len(self._episode_of)
+
+    def statistics(self) -> Statistics:
+        """Normalisation statistics over every sample."""
+        return Statistics.from_arrays(
+            privileged=self.lowdim["privileged"],
+            morph=self.lowdim["morph"],
+            goal=self.lowdim["goal"],
+            action=self.lowdim["action"],
+            image_size=self.image_size,
+        )
+
+    def __getitem__(self, index: int | Sequence[int] | np.ndarray) -> Batch:
+        """One sample (`index` an int) or a batch (`index` a sequence of ints); see `Batch`."""
+        scalar = np.ndim(index) == 0
+        indices = np.atleast_1d(np.asarray(index, dtype=np.int64))
+        if indices.size and (indices.min() < -len(self) or indices.max() >= len(self)):
+            raise IndexError(f"index out of range for a dataset of {len(self)} samples")
+        indices = indices % len(self)
+        batch = {key: values[indices] for key, values in self.lowdim.items()}
+        if self.load_images:
+            batch["image"] = (
+                self._cache[indices] if self._cache is not None else self._read_images(indices)
+            )
+        if scalar:
+            return {key: value[0] for key, value in batch.items()}
+        return batch
+
+    def _read_images(self, indices: np.ndarray) -> np.ndarray:
+        size = self.image_size
+        out = np.empty((len(indices), size, size, 3), dtype=np.uint8)
+        for row, i in enumerate(indices):
+            self._image_dataset(int(self._episode_of[i])).read_direct(
+                out, np.s_[int(self._step_of[i])], np.s_[row]
+            )
+        return out
+
+    def _image_dataset(self, episode: int) -> h5py.Dataset:
+        if self._pid != os.getpid():  # a forked worker: the parent's HDF5 handles are not ours
+            self._handles, self._images, self._pid = {}, {}, os.getpid()
+        dataset = self._images.get(episode)
+        if dataset is None:
+            file_index, path = self._episodes[episode]
+            handle = self._handles.get(file_index)
+            if handle is None:
+                handle = self._handles[file_index] = h5py.File(self.files[file_index], "r")
+            dataset = self._images[episode] = handle[path]
+        return dataset
+
+    def _close(self) -> None:
+        for handle in self._handles.values():
+            handle.close()
+        self._handles, self._images = {}, {}
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_handles"], state["_images"] = {}, {}
+        return state
+
+
+class StepBatchSampler(torch.utils.data.Sampler[np.ndarray]):
+    """Sample indices of training steps `start … stop − 1`.
+
+    Step k takes positions k·B … (k+1)·B − 1 of an endless stream of permutations of the dataset,
+    one per epoch, seeded by (seed, epoch): the batch of step k does not depend on where the run
+    started, so a resumed run sees the same data as an uninterrupted one.
+
+    Args:
+        num_samples: N, the dataset length.
+        batch_size: B.
+        seed: seed of the permutations.
+        start: first step.
+        stop: one past the last step.
+    """
+
+    def __init__(self, num_samples: int, batch_size: int, seed: int, start: int, stop: int) -> None:
+        self.num_samples, self.batch_size, self.seed = num_samples, batch_size, seed
+        self.start, self.stop = start, stop
+
+    def __len__(self) -> int:
+        return max(0, self.stop - self.start)
+
+    def _permutation(self, epoch: int) -> np.ndarray:
+        return np.random.default_rng([self.seed, epoch]).permutation(self.num_samples)
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        position = self.start * self.batch_size
+        epoch, offset = divmod(position, self.num_samples)
+        order = self._permutation(epoch)
+        for _ in range(len(self)):
+            parts, missing = [], self.batch_size
+            while missing:
+                take = min(missing, self.num_samples - offset)
+                parts.append(order[offset : offset + take])
+                offset, missing = offset + take, missing - take
+                if offset == self.num_samples:
+                    epoch, offset = epoch + 1, 0
+                    order = self._permutation(epoch)
+            yield np.concatenate(parts)

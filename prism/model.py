@@ -1,0 +1,155 @@
+"""The MAGIC network: encoders R (onboard), P (privileged), M (morphology) and the policy head π.
+
+Each encoder ends in an L2 normalisation, so z_R, z_P ∈ R^D and z_M ∈ R^Dm are unit vectors. The
+head maps (z, z_M) to an action in the model's space (standardised xyz and finger, raw quaternion);
+π_R = π(z_R, z_M) and π_P = π(z_P, z_M) share it.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from prism.config import ImageEncoderName, ModelConfig
+from prism.schema import (
+    ACTION_DIM,
+    ACTION_FINGER,
+    ACTION_QUAT,
+    ACTION_XYZ,
+    GOAL_DIM,
+    MORPH_DIM,
+    PRIVILEGED_DIM,
+    TASK_DIM,
+)
+from prism.stats import Normalizer, Statistics
+
+# (out channels, kernel, stride) per conv layer, and whether to GroupNorm after each.
+_CNN_LAYERS: dict[str, tuple[list[tuple[int, int, int]], bool]] = {
+    "small": ([(16, 5, 2), (32, 3, 2), (32, 3, 2), (64, 3, 2)], False),
+    "wide": ([(32, 5, 2), (64, 3, 2), (128, 3, 2), (256, 3, 2), (256, 3, 1)], True),
+}
+_POOLED = 4  # the feature map is pooled to 4 × 4 whatever the image size
+
+
+def mlp(sizes: list[int]) -> nn.Sequential:
+    """Linear layers with ReLU between them (none after the last)."""
+    layers: list[nn.Module] = []
+    for i, (n_in, n_out) in enumerate(itertools.pairwise(sizes)):
+        layers.append(nn.Linear(n_in, n_out))
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class ImageEncoder(nn.Module):
+    """Encoder R: CNN over the onboard image, joined with the goal pose and the task one-hot.
+
+    The goal is the paper's footnote (for reach the onboard observation holds the goal); the task
+    one-hot lets one network serve every task.
+    """
+
+    def __init__(self, cnn: ImageEncoderName, hidden: int, embed: int) -> None:
+        super().__init__()
+        layers, norm = _CNN_LAYERS[cnn]
+        convs: list[nn.Module] = []
+        channels = 3
+        for out, kernel, stride in layers:
+            convs.append(nn.Conv2d(channels, out, kernel, stride, padding=kernel // 2))
+            if norm:
+                convs.append(nn.GroupNorm(8, out))
+            convs.append(nn.ReLU())
+            channels = out
+        convs += [nn.AdaptiveAvgPool2d(_POOLED), nn.Flatten()]
+        self.cnn = nn.Sequential(*convs)
+        self.image_fc = nn.Sequential(nn.Linear(channels * _POOLED**2, hidden), nn.ReLU())
+        self.fuse = mlp([hidden + GOAL_DIM + TASK_DIM, hidden, embed])
+
+    def forward(self, image: torch.Tensor, goal: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+        """`image` (B, 3, H, W) in [0, 1], `goal` (B, 7) standardised, `task` (B, 4) → (B, D)."""
+        features = self.image_fc(self.cnn(image - 0.5))
+        return F.normalize(self.fuse(torch.cat([features, goal, task], dim=-1)), dim=-1)
+
+
+class MagicModel(nn.Module):
+    """Encoders R, P, M and the shared head π, with the dataset statistics.
+
+    Args:
+        cfg: the network sizes.
+        stats: the normalisation statistics (kept as non-persistent buffers: the state dict holds
+            weights only, the statistics travel as JSON).
+    """
+
+    def __init__(self, cfg: ModelConfig, stats: Statistics) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.normalizer = Normalizer(stats)
+        h = cfg.hidden_dim
+        self.onboard_encoder = ImageEncoder(cfg.image_encoder, h, cfg.embed_dim)
+        self.privileged_encoder = mlp([PRIVILEGED_DIM + TASK_DIM, h, h, cfg.embed_dim])
+        self.morph_encoder = mlp([MORPH_DIM, h, cfg.morph_dim])
+        self.head = mlp([cfg.embed_dim + cfg.morph_dim, h, h, ACTION_DIM])
+
+    @property
+    def device(self) -> torch.device:
+        """Device of the weights."""
+        return next(self.parameters()).device
+
+    def prepare(self, batch: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Move a batch to the model's device and put it in the networks' input space.
+
+        Args:
+            batch: `image` (B, H, W, 3) uint8 (optional), `goal`, `task`, `morph`, `privileged`
+                (B, width) float32 and optionally `action` (B, 8) env actions.
+
+        Returns:
+            The same keys: `image` (B, 3, H, W) float in [0, 1] (channels-last), the low-dim inputs
+            and `action` standardised (`task` as it is).
+        """
+        device = self.device
+        out = {key: value.to(device, non_blocking=True) for key, value in batch.items()}
+        norm = self.normalizer
+        if "image" in out:
+            image = out["image"].permute(0, 3, 1, 2).float() / 255.0
+            out["image"] = image.contiguous(memory_format=torch.channels_last)
+        for key, standardise in (
+            ("goal", norm.goal),
+            ("morph", norm.morph),
+            ("privileged", norm.privileged),
+            ("action", norm.action),
+        ):
+            if key in out:
+                out[key] = standardise(out[key].float())
+        return out
+
+    def encode_onboard(self, inputs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """z_R (B, D) from prepared `image`, `goal`, `task`."""
+        return self.onboard_encoder(inputs["image"], inputs["goal"], inputs["task"])
+
+    def encode_privileged(self, inputs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """z_P (B, D) from prepared `privileged`, `task`."""
+        x = torch.cat([inputs["privileged"], inputs["task"]], dim=-1)
+        return F.normalize(self.privileged_encoder(x), dim=-1)
+
+    def encode_morph(self, inputs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """z_M (B, Dm) from prepared `morph`."""
+        return F.normalize(self.morph_encoder(inputs["morph"]), dim=-1)
+
+    def policy(self, z: torch.Tensor, z_m: torch.Tensor) -> torch.Tensor:
+        """π(z, z_M): (B, 8) action in the model's space (standardised xyz / finger, raw quat)."""
+        return self.head(torch.cat([z, z_m], dim=-1))
+
+    def to_env_action(self, action: torch.Tensor) -> torch.Tensor:
+        """Model-space actions (B, 8) → env actions: xyz [m], unit quaternion, finger in [0, 1]."""
+        action = self.normalizer.unaction(action.float())
+        xyz, quat, finger = action[:, ACTION_XYZ], action[:, ACTION_QUAT], action[:, ACTION_FINGER]
+        return torch.cat([xyz, F.normalize(quat, dim=-1), finger.clamp(0.0, 1.0)], dim=-1)
+
+
+def build_model(cfg: ModelConfig, stats: Statistics, device: torch.device | str) -> MagicModel:
+    """A `MagicModel` on `device`, convolution weights in channels-last layout."""
+    model = MagicModel(cfg, stats).to(device)
+    return model.to(memory_format=torch.channels_last)  # type: ignore[call-overload]

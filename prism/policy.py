@@ -1,0 +1,153 @@
+"""A trained MAGIC policy: π_R (onboard) and π_P (privileged), acting on env observations."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Literal, get_args
+
+import numpy as np
+import torch
+
+from prism.checkpoint import load_checkpoint
+from prism.config import PRISMConfig
+from prism.errors import CheckpointError, ConfigError, ObservationError
+from prism.model import MagicModel, build_model
+from prism.schema import LOWDIM_WIDTHS, flatten_privileged
+from prism.stats import Statistics
+
+Mode = Literal["onboard", "privileged"]
+_INPUTS: dict[str, tuple[str, ...]] = {
+    "onboard": ("image", "goal", "task", "morph"),
+    "privileged": ("privileged", "task", "morph"),
+}
+
+
+def observation_batch(
+    obs: Mapping[str, Any], mode: Mode, image_size: int
+) -> tuple[dict[str, np.ndarray], bool]:
+    """Check an env observation (one, or a batch with a leading axis B) and make a model batch.
+
+    Returns:
+        `(batch, single)`: arrays with a leading axis B, and whether `obs` was one observation.
+
+    Raises:
+        ObservationError: a key is missing, or an array has the wrong shape or dtype.
+    """
+    missing = [key for key in _INPUTS[mode] if key not in obs]
+    if missing:
+        raise ObservationError(
+            f"mode {mode!r} needs observation keys {list(_INPUTS[mode])}; missing {missing}"
+        )
+    morph = np.asarray(obs["morph"], dtype=np.float32)
+    single = morph.ndim == 1
+    batch: dict[str, np.ndarray] = {}
+    for key in _INPUTS[mode]:
+        if key == "image":
+            value = np.asarray(obs["image"])
+            expected: tuple[int, ...] = (image_size, image_size, 3)
+            if value.dtype != np.uint8:
+                raise ObservationError(f"image must be uint8, got {value.dtype}")
+        elif key == "privileged":
+            if not isinstance(obs["privileged"], Mapping):
+                raise ObservationError("privileged must be a dict of arrays by key")
+            value = flatten_privileged(obs["privileged"])
+            expected = value.shape[-1:]
+        else:
+            value = np.asarray(obs[key], dtype=np.float32)
+            expected = (LOWDIM_WIDTHS[key],)
+        given = value.shape
+        value = value[None] if single else value
+        if value.ndim != len(expected) + 1 or value.shape[1:] != expected:
+            raise ObservationError(
+                f"{key} has shape {given}; expected {expected} for one observation "
+                f"or (B, {', '.join(map(str, expected))}) for a batch"
+            )
+        batch[key] = np.require(value, requirements=["C", "W"])  # torch needs writable arrays
+    sizes = {key: len(value) for key, value in batch.items()}
+    if len(set(sizes.values())) > 1:
+        raise ObservationError(f"observation arrays disagree on the batch size: {sizes}")
+    return batch, single
+
+
+class Policy:
+    """The onboard policy π_R = π(z_R, z_M) and the privileged policy π_P = π(z_P, z_M).
+
+    Args:
+        model: the trained network (with its statistics).
+        config: the configuration it was trained with.
+        step: the optimiser steps it was trained for.
+    """
+
+    def __init__(self, model: MagicModel, config: PRISMConfig, step: int = 0) -> None:
+        self.model = model
+        self.config = config
+        self.step = step
+
+    @property
+    def stats(self) -> Statistics:
+        """The normalisation statistics of the training data."""
+        return self.model.normalizer.stats
+
+    @property
+    def device(self) -> torch.device:
+        """Device of the weights."""
+        return self.model.device
+
+    def act(self, obs: Mapping[str, Any], mode: Mode = "onboard") -> np.ndarray:
+        """Actions for one observation or a batch, in the env's format.
+
+        Args:
+            obs: the env's observation dict: `image` (H, W, 3) uint8, `goal` (7,), `task` (4,),
+                `morph` (7,) and `privileged` (a dict of arrays), each with a leading axis B for a
+                batch. `onboard` reads image, goal, task and morph; `privileged` reads privileged,
+                task and morph.
+            mode: `onboard` (π_R, what a deployed robot can run) or `privileged` (π_P).
+
+        Returns:
+            `(8,)` float32, or `(B, 8)` for a batch: dx, dy, dz [m], unit quaternion wxyz,
+            finger in [0, 1].
+
+        Raises:
+            ConfigError: an unknown mode, or a mode whose encoder the policy's regime did not train.
+            ObservationError: a missing key or a wrongly shaped array.
+        """
+        if mode not in get_args(Mode):
+            raise ConfigError(f"mode={mode!r} is not one of {list(get_args(Mode))}")
+        trained = self.config.uses_onboard if mode == "onboard" else self.config.uses_privileged
+        if not trained:
+            other = "privileged" if mode == "onboard" else "onboard"
+            raise ConfigError(
+                f"mode {mode!r} uses an encoder that regime {self.config.regime!r} does not train; "
+                f"use mode={other!r}"
+            )
+        batch, single = observation_batch(obs, mode, self.stats.image_size)
+        model = self.model
+        with torch.inference_mode():
+            inputs = model.prepare({key: torch.from_numpy(value) for key, value in batch.items()})
+            z = (
+                model.encode_onboard(inputs)
+                if mode == "onboard"
+                else model.encode_privileged(inputs)
+            )
+            action = model.to_env_action(model.policy(z, model.encode_morph(inputs)))
+        out = action.cpu().numpy().astype(np.float32)
+        return out[0] if single else out
+
+
+def load_policy(path: str | Path, device: str | torch.device = "cpu") -> Policy:
+    """Load a policy from a run folder (its latest checkpoint) or a checkpoint file.
+
+    Raises:
+        CheckpointError: see `load_checkpoint`; or the weights do not fit the saved config.
+    """
+    checkpoint = load_checkpoint(path, map_location=device)
+    model = build_model(checkpoint.config.model, checkpoint.stats, device)
+    try:
+        model.load_state_dict(checkpoint.model)
+    except RuntimeError as err:
+        raise CheckpointError(
+            f"{path}: the weights do not fit the saved model config: {err}"
+        ) from err
+    model.eval()
+    return Policy(model, checkpoint.config, checkpoint.step)

@@ -1,0 +1,74 @@
+"""The data contract `prism` reads: the dataset schema of `docs/dataset.md` and the env observation.
+
+One place for the names and widths, so the dataset reader, the statistics and `Policy.act` agree.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from prism.errors import ObservationError
+
+DATASET_FORMAT = "morphgym-dataset"
+"""Value of the `format` root attribute of every dataset file."""
+
+DATASET_FORMAT_VERSION = 1
+"""The only `format_version` this reader understands."""
+
+TASKS = ("reach", "pick", "place", "close")
+"""Task names in the order of the one-hot `task` observation."""
+
+PRIVILEGED_KEYS: dict[str, int] = {
+    "joints": 8,  # 7 arm joint angles [rad] + gripper aperture [m]
+    "ee": 9,  # ee position [m], quat wxyz, two finger positions [m]
+    "ee_goal": 7,  # target ee pose: xyz [m], quat wxyz
+    "object": 7,  # object position [m], quat wxyz
+    "contact": 2,  # finger–object contact flag, ee–object distance [m]
+    "cabinet": 2,  # door opening of the left and right cabinet [rad]
+}
+"""Privileged keys in the order they are flattened, with their widths."""
+
+PRIVILEGED_DIM = sum(PRIVILEGED_KEYS.values())  # 35
+GOAL_DIM = 7  # reach goal pose: xyz [m], quat wxyz; zeros for other tasks
+TASK_DIM = len(TASKS)
+MORPH_DIM = 7  # link deltas [m], torso … gripper
+ACTION_DIM = 8  # dx, dy, dz [m], delta quaternion wxyz, finger (0 closed … 1 open)
+
+ACTION_XYZ = slice(0, 3)
+ACTION_QUAT = slice(3, 7)
+ACTION_FINGER = slice(7, 8)
+
+LOWDIM_WIDTHS: dict[str, int] = {
+    "goal": GOAL_DIM,
+    "task": TASK_DIM,
+    "morph": MORPH_DIM,
+    "privileged": PRIVILEGED_DIM,
+}
+"""Flat low-dimensional inputs of a batch, with their widths."""
+
+
+def flatten_privileged(privileged: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Concatenate a privileged dict in the order of `PRIVILEGED_KEYS`.
+
+    Args:
+        privileged: arrays `(..., width)` by key, as in the env's `privileged` observation.
+
+    Returns:
+        `(..., 35)` float32.
+    """
+    missing = [k for k in PRIVILEGED_KEYS if k not in privileged]
+    if missing:
+        raise ObservationError(
+            f"privileged observation lacks {missing}; it needs {list(PRIVILEGED_KEYS)}"
+        )
+    parts = []
+    for key, width in PRIVILEGED_KEYS.items():
+        part = np.asarray(privileged[key], dtype=np.float32)
+        if part.shape[-1:] != (width,):
+            raise ObservationError(
+                f"privileged[{key!r}] has shape {part.shape}; its last axis must be {width}"
+            )
+        parts.append(part)
+    return np.concatenate(parts, axis=-1)

@@ -1,0 +1,316 @@
+"""The PRISM trainer: one run of a regime on a dataset, logged, checkpointed and resumable.
+
+A run reads top to bottom in `Trainer.fit`: statistics (computed, or restored with the checkpoint),
+model and Adam, the step-indexed sampler, then the loop: prepare the batch → augment the images →
+encode → losses of the regime → step → log / evaluate / checkpoint.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any, Literal
+
+import torch
+from tqdm import tqdm
+
+from prism.augment import augment_images
+from prism.checkpoint import CHECKPOINT_NAME, Checkpoint, load_checkpoint, save_checkpoint
+from prism.config import PRISMConfig
+from prism.data import PrismDataset, StepBatchSampler
+from prism.errors import ConfigError, DatasetError
+from prism.losses import align_loss, alignment_distance, bc_loss
+from prism.model import MagicModel, build_model
+from prism.policy import Policy
+
+EvalFn = Callable[[Policy, int], Mapping[str, float]]
+"""`eval_fn(policy, step) -> metrics`: called every `eval_every` steps; the metrics are logged."""
+
+Stage = Literal["prism", "teacher", "student", "onboard-bc", "privileged-bc"]
+
+RESUME_OVERRIDES = (
+    "out",
+    "steps",
+    "device",
+    "amp",
+    "num_workers",
+    "num_threads",
+    "log_every",
+    "checkpoint_every",
+    "resume",
+    "progress",
+)
+"""Config fields a resumed run may change; every other field must match the saved run."""
+
+
+def resolve_device(name: str) -> torch.device:
+    """`auto` → CUDA when present, else CPU; other names are checked against this machine."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"device={name!r} but CUDA is not available here; use 'cpu' or 'auto'")
+    if name == "mps" and not torch.backends.mps.is_available():
+        raise ConfigError("device='mps' but MPS is not available here; use 'cpu' or 'auto'")
+    return torch.device(name)
+
+
+def resumed_config(saved: PRISMConfig, given: PRISMConfig) -> PRISMConfig:
+    """The config of a resumed run: `given`, which may differ from `saved` in `RESUME_OVERRIDES`.
+
+    Raises:
+        ConfigError: another field differs (naming both values).
+    """
+    differ = {}
+    for f in dataclasses.fields(PRISMConfig):
+        old, new = getattr(saved, f.name), getattr(given, f.name)
+        if f.name in RESUME_OVERRIDES or old == new:
+            continue
+        if f.name == "teacher_steps" and new == 0:  # 0 = "as resolved when the run started"
+            continue
+        differ[f.name] = (old, new)
+    if differ:
+        listed = ", ".join(f"{k}: saved {a!r}, given {b!r}" for k, (a, b) in differ.items())
+        raise ConfigError(
+            f"cannot resume {str(given.out)!r}: the config differs from the saved run ({listed}); "
+            f"a resumed run may change only {list(RESUME_OVERRIDES)}"
+        )
+    return dataclasses.replace(given, teacher_steps=saved.teacher_steps)
+
+
+def step_seed(seed: int, step: int) -> int:
+    """Seed of the augmentation of one step, so that a resumed run draws the same masks."""
+    return (seed * 1_000_003 + step) % (2**63)
+
+
+class MetricsLog:
+    """`metrics.jsonl`: one JSON object a line, each with its `step`.
+
+    Args:
+        path: the file.
+        keep_until: keep the existing records up to this step (those of a resumed run's past);
+            0 starts an empty file.
+    """
+
+    def __init__(self, path: Path, keep_until: int) -> None:
+        self.path = path
+        kept = []
+        if keep_until and path.exists():
+            for line in path.read_text().splitlines():
+                try:
+                    record = json.loads(line)
+                except json.JSONDecodeError:  # a line cut short by a kill
+                    continue
+                if record.get("step", 0) <= keep_until:
+                    kept.append(line + "\n")
+        path.write_text("".join(kept))
+
+    def write(self, record: Mapping[str, Any]) -> None:
+        """Append one record."""
+        with self.path.open("a") as f:
+            f.write(json.dumps(record) + "\n")
+
+
+class Trainer:
+    """Trains a MAGIC policy with PRISM, or with one of the baseline regimes (see `PRISMConfig`).
+
+    Example:
+        >>> policy = Trainer(PRISMConfig(out=Path("runs/pick"), steps=500)).fit("data/pick")
+    """
+
+    def __init__(self, cfg: PRISMConfig) -> None:
+        if not isinstance(cfg, PRISMConfig):
+            raise ConfigError(f"Trainer needs a PRISMConfig, got {type(cfg).__name__}")
+        self.cfg = cfg
+        self.device = resolve_device(cfg.device)
+
+    def stage(self, step: int) -> Stage:
+        """What step `step` (1-based) trains."""
+        cfg = self.cfg
+        if cfg.regime == "two-stage":
+            return "teacher" if step <= cfg.stage_one_steps else "student"
+        return cfg.regime
+
+    def fit(
+        self,
+        dataset: PrismDataset | str | Path,
+        eval_fn: EvalFn | None = None,
+        eval_every: int = 0,
+    ) -> Policy:
+        """Train (or continue the run in `cfg.out` with `cfg.resume`) and return the policy.
+
+        Args:
+            dataset: a `PrismDataset`, or a dataset folder to open as one.
+            eval_fn: optional `eval_fn(policy, step) -> dict of metrics`, logged to metrics.jsonl
+                as `eval/<name>` (the rollout evaluator lives in `optimize`).
+            eval_every: steps between two evaluations (0 = never).
+
+        Raises:
+            ConfigError: `cfg.out` holds a run and `cfg.resume` is false, or the config differs from
+                the run being resumed.
+            DatasetError: the dataset does not fit the regime or the resumed statistics.
+            CheckpointError: the checkpoint to resume is truncated or foreign.
+        """
+        if eval_every < 0:
+            raise ConfigError(f"eval_every={eval_every} must be >= 0")
+        if not isinstance(dataset, PrismDataset):
+            dataset = PrismDataset(dataset, load_images=self.cfg.uses_onboard)
+        if self.cfg.num_threads:
+            torch.set_num_threads(self.cfg.num_threads)
+        out = self.cfg.out
+        out.mkdir(parents=True, exist_ok=True)
+        resumed: Checkpoint | None = None
+        if (out / CHECKPOINT_NAME).exists():
+            if not self.cfg.resume:
+                raise ConfigError(
+                    f"{str(out)!r} already holds a run ({CHECKPOINT_NAME}); pass resume=True "
+                    "(--resume) to continue it, or choose another out"
+                )
+            resumed = load_checkpoint(out / CHECKPOINT_NAME, map_location=self.device)
+            self.cfg = resumed_config(resumed.config, self.cfg)
+        if self.cfg.regime == "two-stage" and self.cfg.teacher_steps == 0:
+            self.cfg = dataclasses.replace(self.cfg, teacher_steps=self.cfg.stage_one_steps)
+        cfg = self.cfg
+        stats = resumed.stats if resumed else dataset.statistics()
+        if cfg.uses_onboard and not dataset.load_images:
+            raise DatasetError(f"regime {cfg.regime!r} trains on images; the dataset skips them")
+        if cfg.uses_onboard and dataset.image_size != stats.image_size:
+            raise DatasetError(
+                f"the dataset's images are {dataset.image_size} px; the run was trained on "
+                f"{stats.image_size} px"
+            )
+        (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
+        stats.save(out / "stats.json")
+
+        torch.manual_seed(cfg.seed)
+        model = build_model(cfg.model, stats, self.device)
+        optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+        start = 0
+        if resumed:
+            model.load_state_dict(resumed.model)
+            optimizer.load_state_dict(resumed.optimizer)
+            start = resumed.step
+        policy = Policy(model, cfg, start)
+        log = MetricsLog(out / "metrics.jsonl", keep_until=start)
+        loader = torch.utils.data.DataLoader(
+            dataset,
+            batch_size=None,
+            sampler=StepBatchSampler(len(dataset), cfg.batch_size, cfg.seed, start, cfg.steps),
+            num_workers=cfg.num_workers,
+            pin_memory=self.device.type == "cuda",
+            prefetch_factor=4 if cfg.num_workers else None,
+        )
+        generator = torch.Generator(device=self.device)
+        sums: dict[str, torch.Tensor] = {}
+        window_start, window_steps, started = time.perf_counter(), 0, time.perf_counter()
+        bar = tqdm(total=cfg.steps, initial=start, disable=not cfg.progress, unit="step")
+        if cfg.progress:
+            print(
+                f"prism: regime {cfg.regime}, {len(dataset)} samples in {dataset.num_episodes} "
+                f"episodes, {sum(p.numel() for p in model.parameters()):,} parameters, "
+                f"device {self.device}, run folder {out}",
+                file=sys.stderr,
+            )
+        model.train()
+        for step, batch in enumerate(loader, start=start + 1):
+            stage = self.stage(step)
+            generator.manual_seed(step_seed(cfg.seed, step))
+            terms = self._losses(model, batch, stage, generator)
+            loss = self._total(terms, stage)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+
+            for key, value in {"loss": loss, **terms}.items():
+                sums[key] = sums.get(key, 0.0) + value.detach().float()
+            window_steps += 1
+            bar.update(1)
+            if step % cfg.log_every == 0 or step == cfg.steps:
+                now = time.perf_counter()
+                record: dict[str, Any] = {"step": step, "stage": stage}
+                record.update({k: v.item() / window_steps for k, v in sums.items()})
+                record["samples_per_s"] = window_steps * cfg.batch_size / (now - window_start)
+                record["time_s"] = now - started
+                log.write(record)
+                bar.set_postfix(loss=f"{record['loss']:.4f}", sps=f"{record['samples_per_s']:.0f}")
+                sums, window_start, window_steps = {}, now, 0
+            if eval_fn is not None and eval_every and step % eval_every == 0:
+                policy.step = step
+                log.write({"step": step, **self._evaluate(eval_fn, policy, step)})
+            if (cfg.checkpoint_every and step % cfg.checkpoint_every == 0) or step == cfg.steps:
+                save_checkpoint(
+                    out / CHECKPOINT_NAME,
+                    Checkpoint(step, cfg, stats, model.state_dict(), optimizer.state_dict()),
+                )
+        bar.close()
+        model.eval()
+        policy.step = max(start, cfg.steps)
+        return policy
+
+    def _losses(
+        self,
+        model: MagicModel,
+        batch: Mapping[str, torch.Tensor],
+        stage: Stage,
+        generator: torch.Generator,
+    ) -> dict[str, torch.Tensor]:
+        """The loss terms of one batch for `stage` (each a scalar), plus the alignment distance."""
+        cfg = self.cfg
+        onboard = stage in ("prism", "student", "onboard-bc")
+        privileged = stage in ("prism", "teacher", "student", "privileged-bc")
+        frozen = stage == "student"  # the teacher (P, M, π) is fixed; only R learns
+        for module in (model.privileged_encoder, model.morph_encoder, model.head):
+            module.requires_grad_(not frozen)
+        use_amp = cfg.amp and self.device.type == "cuda"
+        inputs = model.prepare(batch)
+        if onboard:
+            inputs["image"] = augment_images(inputs["image"], cfg.augment, generator)
+        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=use_amp):
+            with torch.set_grad_enabled(not frozen):
+                z_m = model.encode_morph(inputs)
+                z_p = model.encode_privileged(inputs) if privileged else None
+            z_r = model.encode_onboard(inputs) if onboard else None
+            pred_r = model.policy(z_r, z_m) if z_r is not None else None
+            pred_p = model.policy(z_p, z_m) if z_p is not None and not frozen else None
+        target = inputs["action"]
+        terms: dict[str, torch.Tensor] = {}
+        if pred_r is not None:
+            terms["bc_onboard"] = bc_loss(pred_r.float(), target)
+        if pred_p is not None:
+            terms["bc_privileged"] = bc_loss(pred_p.float(), target)
+        if z_r is not None and z_p is not None:
+            z_r, z_p = z_r.float(), z_p.float()
+            stop = "privileged" if frozen else cfg.stop_gradient
+            terms["align"] = align_loss(z_r, z_p, cfg.align_loss, stop, cfg.huber_delta)
+            with torch.no_grad():
+                terms["align_distance"] = alignment_distance(z_r, z_p)
+        return terms
+
+    def _total(self, terms: Mapping[str, torch.Tensor], stage: Stage) -> torch.Tensor:
+        """The weighted loss of the stage; single-term stages take their term as it is."""
+        cfg = self.cfg
+        if stage == "onboard-bc":
+            return terms["bc_onboard"]
+        if stage in ("privileged-bc", "teacher"):
+            return terms["bc_privileged"]
+        weights = {
+            "bc_onboard": cfg.weight_bc_onboard,
+            "align": cfg.weight_align,
+            "bc_privileged": cfg.weight_bc_privileged,
+        }
+        return torch.stack([weights[k] * terms[k] for k in weights if k in terms]).sum()
+
+    def _evaluate(self, eval_fn: EvalFn, policy: Policy, step: int) -> dict[str, float]:
+        policy.model.eval()
+        try:
+            metrics = eval_fn(policy, step)
+        finally:
+            policy.model.train()
+        if not isinstance(metrics, Mapping):
+            raise ConfigError(
+                f"eval_fn must return a dict of metrics, got {type(metrics).__name__}"
+            )
+        return {f"eval/{k}": float(v) for k, v in metrics.items()}

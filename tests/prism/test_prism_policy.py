@@ -1,0 +1,127 @@
+"""The MAGIC network and `Policy.act` on env observations."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from prism_synthetic import random_observation
+from torch import nn
+
+from prism import (
+    ConfigError,
+    MagicModel,
+    ModelConfig,
+    ObservationError,
+    Policy,
+    PRISMConfig,
+    PrismDataset,
+)
+
+
+@pytest.fixture(scope="module")
+def policy(dataset_dir: Path) -> Policy:
+    torch.manual_seed(0)
+    stats = PrismDataset(dataset_dir).statistics()
+    return Policy(MagicModel(ModelConfig(hidden_dim=32), stats).eval(), PRISMConfig())
+
+
+@pytest.mark.parametrize("size", [24, 48, 150])
+def test_embeddings_are_unit_vectors_for_any_image_size(policy: Policy, size: int) -> None:
+    """z_R, z_P, z_M have norm 1 whatever H = W (adaptive pooling)."""
+    model = policy.model
+    batch = {"image": torch.zeros(2, size, size, 3, dtype=torch.uint8)}
+    batch.update(
+        {
+            k: torch.zeros(2, w)
+            for k, w in [("goal", 7), ("task", 4), ("morph", 7), ("privileged", 35)]
+        }
+    )
+    inputs = model.prepare(batch)
+    assert inputs["image"].is_contiguous(memory_format=torch.channels_last)
+    for z in (
+        model.encode_onboard(inputs),
+        model.encode_privileged(inputs),
+        model.encode_morph(inputs),
+    ):
+        torch.testing.assert_close(z.norm(dim=-1), torch.ones(2))
+
+
+@pytest.mark.parametrize("mode", ["onboard", "privileged"])
+def test_act_returns_env_actions(policy: Policy, mode: str) -> None:
+    """An (8,) float32 action: unit quaternion, finger in [0, 1]."""
+    action = policy.act(random_observation(), mode=mode)  # type: ignore[arg-type]
+    assert action.shape == (8,) and action.dtype == np.float32
+    assert np.linalg.norm(action[3:7]) == pytest.approx(1.0, abs=1e-5)
+    assert 0.0 <= action[7] <= 1.0
+
+
+@pytest.mark.parametrize("mode", ["onboard", "privileged"])
+def test_batched_act_equals_single_act(policy: Policy, mode: str) -> None:
+    """A batch of B observations gives the B single actions."""
+    batch = random_observation(batch=3)
+    actions = policy.act(batch, mode=mode)  # type: ignore[arg-type]
+    assert actions.shape == (3, 8)
+    for i in range(3):
+        single = {
+            k: ({kk: vv[i] for kk, vv in v.items()} if k == "privileged" else v[i])
+            for k, v in batch.items()
+        }
+        np.testing.assert_allclose(actions[i], policy.act(single, mode=mode), atol=1e-5)  # type: ignore[arg-type]
+
+
+def test_privileged_mode_ignores_the_image(policy: Policy) -> None:
+    """π_P does not read the image: it may be absent."""
+    obs = random_observation()
+    del obs["image"]
+    assert policy.act(obs, mode="privileged").shape == (8,)
+
+
+def test_missing_key_is_named(policy: Policy) -> None:
+    """An observation without goal names the required keys."""
+    obs = random_observation()
+    del obs["goal"]
+    with pytest.raises(ObservationError, match=r"missing \['goal'\]"):
+        policy.act(obs)
+
+
+def test_wrong_image_size_is_named(policy: Policy) -> None:
+    """An image of another size than the training images is refused."""
+    with pytest.raises(
+        ObservationError, match=r"image has shape \(48, 48, 3\); expected \(32, 32, 3\)"
+    ):
+        policy.act(random_observation(image_size=48))
+
+
+def test_wrong_privileged_width_is_named(policy: Policy) -> None:
+    """A privileged key of the wrong width names the key."""
+    obs = random_observation()
+    obs["privileged"]["ee"] = np.zeros(7, np.float32)
+    with pytest.raises(ObservationError, match=r"privileged\['ee'\].*9"):
+        policy.act(obs, mode="privileged")
+
+
+def test_float_image_is_refused(policy: Policy) -> None:
+    """Images must be uint8, as the env returns them."""
+    obs = random_observation()
+    obs["image"] = obs["image"].astype(np.float32)
+    with pytest.raises(ObservationError, match="uint8"):
+        policy.act(obs)
+
+
+def test_unknown_mode(policy: Policy) -> None:
+    """An unknown mode names the valid ones."""
+    with pytest.raises(ConfigError, match=r"\['onboard', 'privileged'\]"):
+        policy.act(random_observation(), mode="teacher")  # type: ignore[arg-type]
+
+
+def test_wide_encoder_gives_unit_embeddings(dataset_dir: Path) -> None:
+    """The GPU-sized CNN (GroupNorm, up to 256 channels) also works on small images."""
+    dataset = PrismDataset(dataset_dir)
+    model = MagicModel(ModelConfig(image_encoder="wide"), dataset.statistics())
+    inputs = model.prepare({k: torch.as_tensor(v) for k, v in dataset[[0, 1]].items()})
+    torch.testing.assert_close(model.encode_onboard(inputs).norm(dim=-1), torch.ones(2))
+    widths = [m.out_channels for m in model.onboard_encoder.modules() if isinstance(m, nn.Conv2d)]
+    assert widths == [32, 64, 128, 256, 256]

@@ -1,0 +1,265 @@
+"""The trainer: learning, regimes, logging, checkpoints and exact resume."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from prism_synthetic import random_observation, write_shard
+
+from prism import (
+    AugmentConfig,
+    CheckpointError,
+    ConfigError,
+    ModelConfig,
+    Policy,
+    PRISMConfig,
+    Trainer,
+    load_policy,
+)
+
+MakeConfig = Callable[..., PRISMConfig]
+
+
+def metrics(run: Path) -> list[dict]:
+    return [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+
+
+def train_records(run: Path) -> list[dict]:
+    return [r for r in metrics(run) if "loss" in r]
+
+
+def test_overfits_a_tiny_dataset(tiny_dir: Path, make_config: MakeConfig) -> None:
+    """On 16 samples both BC losses fall to under a tenth of their start."""
+    cfg = make_config(
+        steps=150,
+        batch_size=16,
+        lr=2e-3,
+        log_every=10,
+        model=ModelConfig(embed_dim=32, morph_dim=8, hidden_dim=128),
+        augment=AugmentConfig(prob=0.0),
+    )
+    Trainer(cfg).fit(tiny_dir)
+    records = train_records(cfg.out)
+    for term in ("bc_onboard", "bc_privileged"):
+        assert records[-1][term] < 0.1 * records[0][term], (term, records[0], records[-1])
+
+
+def test_training_reduces_the_alignment_distance(
+    dataset_dir: Path, make_config: MakeConfig
+) -> None:
+    """‖z_R − z_P‖ shrinks under PRISM, and more than without the alignment term."""
+    distances = {}
+    for weight in (1.0, 0.0):
+        cfg = make_config(
+            steps=60, lr=1e-3, weight_align=weight, out=make_config().out / str(weight)
+        )
+        Trainer(cfg).fit(dataset_dir)
+        records = train_records(cfg.out)
+        distances[weight] = (records[0]["align_distance"], records[-1]["align_distance"])
+    start, end = distances[1.0]
+    assert end < 0.65 * start
+    assert end < 0.65 * distances[0.0][1]
+
+
+def test_checkpoint_round_trip(dataset_dir: Path, make_config: MakeConfig) -> None:
+    """load_policy of the run folder or the file acts exactly as the trained policy."""
+    cfg = make_config(steps=3)
+    trained = Trainer(cfg).fit(dataset_dir)
+    obs = random_observation(batch=3)
+    for source in (cfg.out, cfg.out / "checkpoint.pt"):
+        loaded = load_policy(source)
+        assert loaded.step == 3 and loaded.config == trained.config
+        for mode in ("onboard", "privileged"):
+            np.testing.assert_array_equal(loaded.act(obs, mode=mode), trained.act(obs, mode=mode))
+    payload = torch.load(cfg.out / "checkpoint.pt", weights_only=True)
+    assert payload["format"] == "prism-checkpoint" and payload["step"] == 3
+    assert PRISMConfig.from_dict(json.loads((cfg.out / "config.json").read_text())) == cfg
+    assert json.loads((cfg.out / "stats.json").read_text())["num_samples"] == 60
+
+
+def test_resume_takes_the_same_next_steps(dataset_dir: Path, make_config: MakeConfig) -> None:
+    """A run killed after step 2 and resumed ends bit-identical to an uninterrupted one."""
+    straight = make_config(steps=5, out=make_config().out / "straight")
+    policy_straight = Trainer(straight).fit(dataset_dir)
+
+    killed = make_config(steps=2, out=make_config().out / "killed")
+    Trainer(killed).fit(dataset_dir)
+    with (killed.out / "metrics.jsonl").open("a") as f:  # a line logged after the checkpoint
+        f.write(json.dumps({"step": 3, "loss": 123.0}) + '\n{"step": 4, "lo')
+    resumed = make_config(steps=5, out=killed.out, resume=True)
+    policy_resumed = Trainer(resumed).fit(dataset_dir)
+
+    for key, value in policy_straight.model.state_dict().items():
+        assert torch.equal(value, policy_resumed.model.state_dict()[key]), key
+    drop = ("time_s", "samples_per_s")
+    expected = [{k: v for k, v in r.items() if k not in drop} for r in train_records(straight.out)]
+    got = [{k: v for k, v in r.items() if k not in drop} for r in train_records(killed.out)]
+    assert got == expected  # steps 1 … 5 once each, the same losses
+
+
+@pytest.mark.parametrize(
+    ("regime", "terms", "modes"),
+    [
+        ("prism", {"bc_onboard", "bc_privileged", "align"}, ("onboard", "privileged")),
+        ("two-stage", {"bc_onboard", "align"}, ("onboard", "privileged")),
+        ("onboard-bc", {"bc_onboard"}, ("onboard",)),
+        ("privileged-bc", {"bc_privileged"}, ("privileged",)),
+    ],
+)
+def test_each_regime_trains_and_acts(
+    regime: str, terms: set[str], modes: tuple[str, ...], dataset_dir: Path, make_config: MakeConfig
+) -> None:
+    """Each regime logs its own loss terms, and its policy acts in the modes it trained."""
+    cfg = make_config(regime=regime, steps=4)
+    policy = Trainer(cfg).fit(dataset_dir)
+    last = train_records(cfg.out)[-1]
+    assert terms <= set(last) and all(np.isfinite(last[t]) for t in terms)
+    obs = random_observation(batch=2)
+    for mode in ("onboard", "privileged"):
+        if mode in modes:
+            assert policy.act(obs, mode=mode).shape == (2, 8)  # type: ignore[arg-type]
+        else:
+            with pytest.raises(ConfigError, match=f"regime {regime!r} does not train"):
+                policy.act(obs, mode=mode)  # type: ignore[arg-type]
+
+
+def test_two_stage_trains_teacher_then_frozen_student(
+    dataset_dir: Path, make_config: MakeConfig
+) -> None:
+    """Stage I moves only P, M, π; stage II moves only R."""
+    snapshots: dict[int, dict[str, torch.Tensor]] = {}
+
+    def snapshot(policy: Policy, step: int) -> dict[str, float]:
+        snapshots[step] = {k: v.clone() for k, v in policy.model.state_dict().items()}
+        return {}
+
+    cfg = make_config(regime="two-stage", steps=6, teacher_steps=3)
+    Trainer(cfg).fit(dataset_dir, eval_fn=snapshot, eval_every=1)
+    stages = [r["stage"] for r in train_records(cfg.out)]
+    assert stages == ["teacher"] * 3 + ["student"] * 3
+
+    def moved(a: int, b: int, prefix: str) -> bool:
+        keys = [k for k in snapshots[a] if k.startswith(prefix)]
+        return any(not torch.equal(snapshots[a][k], snapshots[b][k]) for k in keys)
+
+    teacher = ("privileged_encoder", "morph_encoder", "head")
+    assert all(moved(1, 3, p) for p in teacher) and not moved(1, 3, "onboard_encoder")
+    assert not any(moved(3, 6, p) for p in teacher) and moved(3, 6, "onboard_encoder")
+
+
+def test_eval_callback_is_called_and_logged(dataset_dir: Path, make_config: MakeConfig) -> None:
+    """eval_fn runs every eval_every steps; its metrics land in metrics.jsonl."""
+    calls = []
+
+    def evaluate(policy: Policy, step: int) -> dict[str, float]:
+        calls.append(step)
+        return {"success_rate": step / 10}
+
+    cfg = make_config(steps=6)
+    Trainer(cfg).fit(dataset_dir, eval_fn=evaluate, eval_every=2)
+    assert calls == [2, 4, 6]
+    logged = [
+        (r["step"], r["eval/success_rate"]) for r in metrics(cfg.out) if "eval/success_rate" in r
+    ]
+    assert logged == [(2, 0.2), (4, 0.4), (6, 0.6)]
+
+
+def test_workers_feed_the_same_batches(dataset_dir: Path, make_config: MakeConfig) -> None:
+    """Two loader workers give the same losses as loading in-process."""
+    losses = []
+    for workers in (0, 2):
+        cfg = make_config(steps=3, num_workers=workers, out=make_config().out / str(workers))
+        Trainer(cfg).fit(dataset_dir)
+        losses.append([r["loss"] for r in train_records(cfg.out)])
+    assert losses[0] == losses[1]
+
+
+def test_targeted_policy_on_a_fixed_design(tmp_path: Path, make_config: MakeConfig) -> None:
+    """A fixed-design dataset (π^T) trains: the constant morphology is only centred."""
+    path = write_shard(tmp_path / "fixed.hdf5", num_episodes=2, steps=10, morph=[0.05] * 7)
+    cfg = make_config(steps=3)
+    policy = Trainer(cfg).fit(path)
+    assert policy.stats.morph_std == (1.0,) * 7
+    assert all(np.isfinite(r["loss"]) for r in train_records(cfg.out))
+
+
+def test_resume_keeps_the_saved_statistics(
+    dataset_dir: Path, tiny_dir: Path, make_config: MakeConfig
+) -> None:
+    """Statistics are computed once: a resumed run keeps them, whatever the data."""
+    cfg = make_config(steps=2)
+    Trainer(cfg).fit(dataset_dir)
+    before = (cfg.out / "stats.json").read_text()
+    policy = Trainer(make_config(steps=3, resume=True)).fit(tiny_dir)
+    assert (cfg.out / "stats.json").read_text() == before and policy.stats.num_samples == 60
+
+
+# --- bad runs and checkpoints ------------------------------------------------------------------
+
+
+def test_existing_run_needs_resume(dataset_dir: Path, make_config: MakeConfig) -> None:
+    """Training into a folder that holds a run, without resume, is refused."""
+    Trainer(make_config(steps=1)).fit(dataset_dir)
+    with pytest.raises(ConfigError, match=r"already holds a run.*--resume"):
+        Trainer(make_config(steps=2)).fit(dataset_dir)
+
+
+def test_resume_with_another_config_names_the_field(
+    dataset_dir: Path, make_config: MakeConfig
+) -> None:
+    """Resuming with another learning rate names lr and both values."""
+    Trainer(make_config(steps=1)).fit(dataset_dir)
+    with pytest.raises(ConfigError, match=r"lr: saved 0\.0003, given 0\.001"):
+        Trainer(make_config(steps=2, lr=1e-3, resume=True)).fit(dataset_dir)
+
+
+def test_truncated_checkpoint(dataset_dir: Path, make_config: MakeConfig) -> None:
+    """A checkpoint cut short gives a CheckpointError, on load and on resume."""
+    cfg = make_config(steps=1)
+    Trainer(cfg).fit(dataset_dir)
+    path = cfg.out / "checkpoint.pt"
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(CheckpointError, match="truncated"):
+        load_policy(cfg.out)
+    with pytest.raises(CheckpointError, match="truncated"):
+        Trainer(make_config(steps=2, resume=True)).fit(dataset_dir)
+
+
+def test_foreign_checkpoints(tmp_path: Path) -> None:
+    """Another torch file, a pickled object and a text file are refused."""
+    torch.save({"state_dict": {"w": torch.zeros(2)}}, tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="not a prism checkpoint"):
+        load_policy(tmp_path / "other.pt")
+    torch.save({"format": "prism-checkpoint", "obj": Path("x")}, tmp_path / "code.pt")
+    with pytest.raises(CheckpointError, match="cannot be read"):
+        load_policy(tmp_path / "code.pt")
+    (tmp_path / "text.pt").write_text("hello")
+    with pytest.raises(CheckpointError, match="cannot be read"):
+        load_policy(tmp_path / "text.pt")
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        load_policy(tmp_path / "missing")
+
+
+def test_newer_checkpoint_version(dataset_dir: Path, make_config: MakeConfig) -> None:
+    """A checkpoint of another format_version names the supported one."""
+    cfg = make_config(steps=1)
+    Trainer(cfg).fit(dataset_dir)
+    payload = torch.load(cfg.out / "checkpoint.pt", weights_only=True)
+    torch.save({**payload, "format_version": 2}, cfg.out / "v2.pt")
+    with pytest.raises(CheckpointError, match="format_version 2 is not supported"):
+        load_policy(cfg.out / "v2.pt")
+
+
+def test_image_size_must_match_the_resumed_run(
+    dataset_dir: Path, tmp_path: Path, make_config: MakeConfig
+) -> None:
+    """Resuming on images of another size is refused."""
+    Trainer(make_config(steps=1)).fit(dataset_dir)
+    other = write_shard(tmp_path / "big.hdf5", num_episodes=1, steps=4, image_size=48)
+    with pytest.raises(ValueError, match=r"48 px.*32 px"):
+        Trainer(make_config(steps=2, resume=True)).fit(other)
