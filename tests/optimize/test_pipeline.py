@@ -1,0 +1,42 @@
+"""The stages joined: morphgym's collected data read by prism, trained, and scored by the evaluator."""
+
+import json
+
+import h5py
+import numpy as np
+
+from morphgym.collect import CollectConfig, collect
+from optimize.evaluate import evaluate
+from prism import PRISMConfig, PrismDataset, Trainer, load_policy
+
+
+def test_collect_train_evaluate(tmp_path):
+    """A dataset written by morphgym loads in prism (schema agreement), trains, and drives the env."""
+    data = tmp_path / "data"
+    collect(
+        CollectConfig(task="pick", episodes=2, morph="random", out=data, image_size=32, unit_size=2)
+    )
+    dataset = PrismDataset(data)
+    assert dataset.num_episodes == 2
+    sample = dataset[0]
+    assert sample["image"].shape == (32, 32, 3) and sample["privileged"].shape[-1] == 35
+    run = tmp_path / "run"
+    cfg = PRISMConfig(out=run, steps=4, batch_size=8, device="cpu", num_workers=0, progress=False)
+    Trainer(cfg).fit(dataset)
+    policy = load_policy(run)
+    result = evaluate(str(run), None, "pick", episodes=2, image_size=32, envs_per_worker=2)
+    assert len(result.successes) == 2 and 0.0 <= result.success_rate <= 1.0
+    assert json.loads((run / "config.json").read_text())["steps"] == 4
+    with h5py.File(sorted(data.glob("*.hdf5"))[0], "r") as f:
+        g = f["data/demo_0"]
+        obs = {
+            "image": g["obs/image"][0],
+            "goal": g["obs/goal"][0],
+            "task": g["obs/task"][0],
+            "morph": g["obs/morph"][0],
+            "privileged": {k: g[f"obs/privileged/{k}"][0] for k in g["obs/privileged"]},
+        }
+    for mode in ("onboard", "privileged"):
+        action = policy.act(obs, mode=mode)
+        assert action.shape == (8,) and np.isfinite(action).all()
+        assert abs(np.linalg.norm(action[3:7]) - 1.0) < 1e-5
