@@ -13,7 +13,14 @@ from prism.augment import augment_images
 from prism.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from prism.config import AugmentConfig, ModelConfig, PRISMConfig
 from prism.data import PrismDataset, StepBatchSampler
-from prism.errors import CheckpointError, ConfigError, DatasetError, ObservationError, PrismError
+from prism.errors import (
+    CheckpointError,
+    ConfigError,
+    DatasetError,
+    ObservationError,
+    PrismError,
+    ShapeError,
+)
 from prism.losses import align_loss, alignment_distance, bc_loss, quaternion_angle
 from prism.model import MagicModel
 from prism.policy import Policy, load_policy
@@ -36,6 +43,7 @@ __all__ = [
     "Policy",
     "PrismDataset",
     "PrismError",
+    "ShapeError",
     "Statistics",
     "StepBatchSampler",
     "Trainer",

@@ -116,7 +116,9 @@ class PRISMConfig:
     """`onboard`: align(sg(z_R), z_P), only P moves; `privileged`: align(z_R, sg(z_P)), only R
     moves; `none`: both."""
     model: ModelConfig = field(default_factory=ModelConfig)
+    """Network sizes."""
     augment: AugmentConfig = field(default_factory=AugmentConfig)
+    """Image augmentation."""
     device: str = "auto"
     """`auto` (CUDA when present, else CPU), `cpu`, `cuda`, `cuda:N` or `mps`."""
     amp: bool = True
@@ -159,6 +161,11 @@ class PRISMConfig:
             self.weight_bc_onboard + self.weight_align + self.weight_bc_privileged == 0
         ):
             raise ConfigError("regime 'prism' needs at least one loss weight > 0; all are 0")
+        if self.regime == "two-stage" and self.weight_bc_onboard + self.weight_align == 0:
+            raise ConfigError(
+                "regime 'two-stage' trains the student with weight_bc_onboard and weight_align; "
+                "both are 0"
+            )
         if self.regime == "two-stage" and self.steps < 2:
             raise ConfigError(
                 f"regime 'two-stage' needs steps >= 2 (one per stage), got {self.steps}"

@@ -25,3 +25,7 @@ class CheckpointError(PrismError, ValueError):
 
 class ObservationError(PrismError, ValueError):
     """An observation passed to `Policy.act` is missing a key or has the wrong shape."""
+
+
+class ShapeError(PrismError, ValueError):
+    """A tensor passed to a `prism` function has the wrong shape."""

@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 
 from prism.config import AlignLossName, StopGradient
-from prism.errors import ConfigError
+from prism.errors import ConfigError, ShapeError
 from prism.schema import ACTION_DIM, ACTION_FINGER, ACTION_QUAT, ACTION_XYZ
 
 
@@ -54,7 +54,7 @@ def bc_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         Scalar tensor.
     """
     if pred.shape != target.shape or pred.shape[-1] != ACTION_DIM:
-        raise ValueError(
+        raise ShapeError(
             f"bc_loss needs pred and target of shape (B, {ACTION_DIM}); got {tuple(pred.shape)} "
             f"and {tuple(target.shape)}"
         )

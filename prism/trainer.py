@@ -206,7 +206,6 @@ class Trainer:
         generator = torch.Generator(device=self.device)
         sums: dict[str, torch.Tensor] = {}
         window_start, window_steps, started = time.perf_counter(), 0, time.perf_counter()
-        bar = tqdm(total=cfg.steps, initial=start, disable=not cfg.progress, unit="step")
         if cfg.progress:
             print(
                 f"prism: regime {cfg.regime}, {len(dataset)} samples in {dataset.num_episodes} "
@@ -214,6 +213,7 @@ class Trainer:
                 f"device {self.device}, run folder {out}",
                 file=sys.stderr,
             )
+        bar = tqdm(total=cfg.steps, initial=start, disable=not cfg.progress, unit="step")
         model.train()
         for step, batch in enumerate(loader, start=start + 1):
             stage = self.stage(step)

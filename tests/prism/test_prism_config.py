@@ -28,6 +28,10 @@ from prism import AugmentConfig, ConfigError, ModelConfig, PRISMConfig, PrismErr
         ),
         ({"regime": "two-stage", "steps": 1}, r"needs steps >= 2"),
         ({"num_workers": -1}, r"num_workers=-1 must be an integer >= 0"),
+        (
+            {"regime": "two-stage", "weight_bc_onboard": 0.0, "weight_align": 0.0},
+            "student with weight_bc_onboard and weight_align; both are 0",
+        ),
     ],
 )
 def test_bad_config_fields(fields: dict, message: str) -> None:

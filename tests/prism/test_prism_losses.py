@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from prism import align_loss, alignment_distance, bc_loss, quaternion_angle
+from prism import ConfigError, ShapeError, align_loss, alignment_distance, bc_loss, quaternion_angle
 
 
 def action(xyz=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0), finger=0.0) -> torch.Tensor:
@@ -75,8 +75,8 @@ def test_gradients_finite_near_identity_and_antipode() -> None:
 
 
 def test_bc_loss_rejects_wrong_shapes() -> None:
-    """A (B, 7) action is an error that names the expected shape."""
-    with pytest.raises(ValueError, match=r"\(B, 8\)"):
+    """A (B, 7) action is a ShapeError that names the expected shape."""
+    with pytest.raises(ShapeError, match=r"\(B, 8\)"):
         bc_loss(torch.zeros(2, 7), torch.zeros(2, 7))
 
 
@@ -105,7 +105,7 @@ def test_align_stop_gradient(stop: str, r_moves: bool, p_moves: bool) -> None:
 
 def test_align_loss_rejects_unknown_kind() -> None:
     """An unknown kind names the valid ones."""
-    with pytest.raises(ValueError, match="huber"):
+    with pytest.raises(ConfigError, match="huber"):
         align_loss(torch.zeros(1, 2), torch.zeros(1, 2), kind="l1")  # type: ignore[arg-type]
 
 

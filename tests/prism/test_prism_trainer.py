@@ -15,6 +15,7 @@ from prism import (
     AugmentConfig,
     CheckpointError,
     ConfigError,
+    DatasetError,
     ModelConfig,
     Policy,
     PRISMConfig,
@@ -261,5 +262,5 @@ def test_image_size_must_match_the_resumed_run(
     """Resuming on images of another size is refused."""
     Trainer(make_config(steps=1)).fit(dataset_dir)
     other = write_shard(tmp_path / "big.hdf5", num_episodes=1, steps=4, image_size=48)
-    with pytest.raises(ValueError, match=r"48 px.*32 px"):
+    with pytest.raises(DatasetError, match=r"48 px.*32 px"):
         Trainer(make_config(steps=2, resume=True)).fit(other)
