@@ -57,6 +57,7 @@ class IKController:
         cost[self.arm_dof] = 1e-3
         self._roll_idx = [i for i, n in enumerate(C.ARM_JOINT_NAMES) if n.endswith("roll")]
         cost[self.arm_dof[self._roll_idx]] = 2e-2
+        cost[self.arm_dof[[3, 5]]] = 5e-3  # elbow flex and wrist pitch, towards a relaxed bend
         self.posture_task = mink.PostureTask(model, cost=cost)
         velocities = {name: C.ARM_MAX_VELOCITY for name in C.ARM_JOINT_NAMES}
         self.limits: list[mink.Limit] = [
@@ -88,6 +89,7 @@ class IKController:
     def _set_posture_target(self) -> None:
         target = self.configuration.q.copy()
         target[self.arm_qpos[self._roll_idx]] = 0.0
+        target[self.arm_qpos[[3, 5]]] = (1.0, 0.0)
         self.posture_task.set_target(target)
 
     def commanded_ee_pose(self) -> mink.SE3:

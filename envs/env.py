@@ -179,8 +179,8 @@ class MorphEnv(gym.Env):
         """Puts the arm where reset-time IK brings the ee to the given pose.
 
         IK runs from each seed of ``C.ARM_SEED_BENDS`` (gripper ``home`` = "down" or "forward"); the
-        solution within 1 cm of the pose with the most room to its joint limits wins (else the
-        nearest)."""
+        solution within 1 cm of the pose with the straightest wrist, the least wound rolls and the most
+        room to its joint limits wins (else the nearest)."""
         ctl = self.controller
         span = ctl.arm_upper - ctl.arm_lower
         best, best_key = None, None
@@ -191,7 +191,9 @@ class MorphEnv(gym.Env):
             q = ctl.solve_pose(self.data.qpos, position, quat)
             error = float(np.linalg.norm(ctl.commanded_ee_pose().translation() - position))
             margin = float(np.min(np.minimum(q - ctl.arm_lower, ctl.arm_upper - q) / span))
-            key = (max(error, 0.01), -margin)
+            # A straight wrist and unwound rolls: contorted starts swing (and drop the cube) later.
+            bend = float(np.sum(q[[2, 4, 5, 6]] ** 2))
+            key = (max(error, 0.01), bend - margin)
             if best_key is None or key < best_key:
                 best, best_key = q, key
         self.set_arm(best)
