@@ -11,10 +11,12 @@ import sys
 
 #: subcommand -> (module, function, one-line help)
 COMMANDS: dict[str, tuple[str, str, str]] = {
+    "run": ("optimize.run", "main", "the whole pipeline: collect, train, search, report"),
     "demo": ("morphgym.demo", "main", "render designs from both cameras and step every env"),
     "collect": ("morphgym.collect", "main", "collect expert demonstrations across designs"),
     "train": ("prism.cli", "train_main", "train a PRISM policy on a collected dataset"),
     "optimize": ("optimize.search", "main", "search link lengths with the policy as surrogate"),
+    "report": ("optimize.report", "main", "best designs vs the human design, plots and videos"),
 }
 
 

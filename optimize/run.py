@@ -1,0 +1,272 @@
+"""``magic run``: the whole pipeline — collection → PRISM training → morphology search → report.
+
+``--config quick`` (the default) runs on a 2-core CPU in minutes; ``--config paper`` is the paper's scale
+(for a GPU and a Ray cluster); ``--config FILE`` reads a JSON file of fields. Any field can be
+overridden on the command line (``magic run --config quick --budget 30``). Every stage skips the work
+already in the run folder and says so, so rerunning after a kill resumes.
+
+Run folder: ``data/<task>/`` (datasets), ``policy/`` (the PRISM run), ``search/`` (the Optuna study and
+``best.json``), ``report/`` and ``run.json`` (the configuration and each stage's wall time).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import tyro
+
+from morphgym import TASKS
+
+Stage = Literal["collect", "train", "search", "report"]
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """One end-to-end run; the presets differ only in these numbers."""
+
+    out: Annotated[Path, tyro.conf.arg(help="run folder")] = Path("runs/quick")
+    tasks: Annotated[tuple[str, ...], tyro.conf.arg(help="tasks to collect and train on")] = (
+        "reach",
+    )
+    episodes: Annotated[int, tyro.conf.arg(help="successful demonstrations per task")] = 120
+    morph: Annotated[str, tyro.conf.arg(help="designs of the collection: random (Alg. 1)")] = (
+        "random"
+    )
+    image_size: Annotated[int, tyro.conf.arg(help="onboard image side [px] (paper: 150)")] = 64
+    workers: Annotated[int, tyro.conf.arg(help="collection workers")] = 2
+    backend: Annotated[Literal["process", "ray"], tyro.conf.arg(help="collection backend")] = (
+        "process"
+    )
+    ray_address: Annotated[str | None, tyro.conf.arg(help="Ray cluster; default local")] = None
+    train_steps: Annotated[int, tyro.conf.arg(help="PRISM optimiser steps")] = 1500
+    batch_size: Annotated[int, tyro.conf.arg(help="PRISM batch size")] = 64
+    image_encoder: Annotated[Literal["small", "wide"], tyro.conf.arg(help="encoder R")] = "small"
+    device: Annotated[str, tyro.conf.arg(help="training device: auto, cpu, cuda")] = "auto"
+    search_task: Annotated[
+        Literal["reach", "manipulation", "all"], tyro.conf.arg(help="tasks of the objective")
+    ] = "reach"
+    objective: Annotated[
+        Literal["onboard", "privileged"], tyro.conf.arg(help="π_R (paper) or π_P")
+    ] = "onboard"
+    sampler: Annotated[Literal["tpe", "gp", "cmaes", "random"], tyro.conf.arg(help="sampler")] = (
+        "tpe"
+    )
+    budget: Annotated[int, tyro.conf.arg(help="designs evaluated")] = 12
+    parallel: Annotated[int, tyro.conf.arg(help="designs evaluated at once")] = 2
+    search_episodes: Annotated[int, tyro.conf.arg(help="episodes per design and task")] = 16
+    top_k: Annotated[int, tyro.conf.arg(help="best designs re-evaluated")] = 2
+    top_k_episodes: Annotated[int, tyro.conf.arg(help="episodes of the re-evaluation")] = 32
+    storage: Annotated[str | None, tyro.conf.arg(help="Optuna storage URL")] = None
+    seed: Annotated[int, tyro.conf.arg(help="seed of every stage")] = 0
+
+    def __post_init__(self) -> None:
+        unknown = [t for t in self.tasks if t not in TASKS]
+        if unknown or not self.tasks:
+            raise ValueError(
+                f"tasks {list(self.tasks)} must be a non-empty subset of {list(TASKS)}"
+            )
+
+
+PRESETS: dict[str, RunConfig] = {
+    "quick": RunConfig(),
+    # The paper: 500k trajectories over the four sub-tasks, 150² images, 1000 designs, 50 at once,
+    # 500 reach / 200 manipulation episodes per design (here one number per design and task).
+    "paper": RunConfig(
+        out=Path("runs/paper"),
+        tasks=TASKS,
+        episodes=125_000,
+        image_size=150,
+        workers=50,
+        backend="ray",
+        train_steps=500_000,
+        batch_size=256,
+        image_encoder="wide",
+        search_task="all",
+        budget=1000,
+        parallel=50,
+        search_episodes=200,
+        top_k=10,
+        top_k_episodes=500,
+    ),
+}
+
+
+def _split_config(argv: list[str]) -> tuple[RunConfig, list[str]]:
+    """Takes ``--config NAME|FILE`` out of argv and returns the base config and the rest."""
+    rest, name = [], "quick"
+    it = iter(argv)
+    for arg in it:
+        if arg == "--config":
+            name = next(it, "")
+        elif arg.startswith("--config="):
+            name = arg.split("=", 1)[1]
+        else:
+            rest.append(arg)
+    if name in PRESETS:
+        return PRESETS[name], rest
+    path = Path(name)
+    if not path.is_file():
+        raise SystemExit(f"magic run: --config {name!r} is not one of {sorted(PRESETS)} nor a file")
+    fields = json.loads(path.read_text())
+    known = {f.name for f in dataclasses.fields(RunConfig)}
+    if set(fields) - known:
+        raise SystemExit(f"magic run: unknown fields {sorted(set(fields) - known)} in {path}")
+    for key in ("out",):
+        if key in fields:
+            fields[key] = Path(fields[key])
+    if "tasks" in fields:
+        fields["tasks"] = tuple(fields["tasks"])
+    return dataclasses.replace(PRESETS["quick"], **fields), rest
+
+
+class _Timer:
+    """Prints and records the wall time of each stage."""
+
+    def __init__(self, log: dict[str, Any]) -> None:
+        self.log = log
+
+    def __call__(self, stage: str, seconds: float, **figures: Any) -> None:
+        self.log[stage] = {"wall_s": round(seconds, 1), **figures}
+        extra = ", ".join(f"{k} {v}" for k, v in figures.items())
+        print(f"run: stage {stage} took {seconds:.0f} s" + (f" ({extra})" if extra else ""))
+
+
+def collect_stage(cfg: RunConfig, timer: _Timer) -> list[Path]:
+    from morphgym.collect import CollectConfig, collect
+
+    folders = []
+    for task in cfg.tasks:
+        folder = cfg.out / "data" / task
+        folders.append(folder)
+        summary_path = folder / "summary.json"
+        if (
+            summary_path.exists()
+            and json.loads(summary_path.read_text())["episodes"] >= cfg.episodes
+        ):
+            print(f"run: collect {task}: {cfg.episodes} episodes already in {folder}, skipping")
+            continue
+        t0 = time.perf_counter()
+        summary = collect(
+            CollectConfig(
+                task=task,
+                episodes=cfg.episodes,
+                morph=cfg.morph,
+                workers=cfg.workers,
+                backend=cfg.backend,
+                ray_address=cfg.ray_address,
+                out=folder,
+                seed=cfg.seed,
+                image_size=cfg.image_size,
+                video=1,
+            )
+        )
+        if summary["episodes"] < cfg.episodes:
+            raise SystemExit(f"run: collect {task} ended with {summary['episodes']} episodes")
+        timer(
+            f"collect/{task}",
+            time.perf_counter() - t0,
+            episodes=summary["episodes"],
+            steps_per_s=round(summary["steps_per_s"]),
+        )
+    return folders
+
+
+def train_stage(cfg: RunConfig, folders: list[Path], timer: _Timer) -> Path:
+    from prism import ModelConfig, PRISMConfig, Trainer, load_policy
+
+    run = cfg.out / "policy"
+    if (run / "checkpoint.pt").exists() and load_policy(run).step >= cfg.train_steps:
+        print(f"run: train: {run} already trained {cfg.train_steps} steps, skipping")
+        return run
+    t0 = time.perf_counter()
+    prism_cfg = PRISMConfig(
+        out=run,
+        steps=cfg.train_steps,
+        batch_size=cfg.batch_size,
+        seed=cfg.seed,
+        device=cfg.device,
+        model=ModelConfig(image_encoder=cfg.image_encoder),
+        resume=(run / "checkpoint.pt").exists(),
+        checkpoint_every=250,
+    )
+    Trainer(prism_cfg).fit([str(f) for f in folders])  # type: ignore[arg-type]
+    wall = time.perf_counter() - t0
+    timer("train", wall, samples_per_s=round(cfg.train_steps * cfg.batch_size / wall))
+    return run
+
+
+def search_stage(cfg: RunConfig, policy: Path, timer: _Timer) -> Path:
+    from optimize.search import SearchConfig, search
+
+    out = cfg.out / "search"
+    best = out / "best.json"
+    if best.exists() and json.loads(best.read_text())["complete"] >= cfg.budget:
+        print(f"run: search: {cfg.budget} designs already evaluated in {out}, skipping")
+        return out
+    t0 = time.perf_counter()
+    summary = search(
+        SearchConfig(
+            policy=policy,
+            task=cfg.search_task,
+            objective=cfg.objective,
+            budget=cfg.budget,
+            parallel=cfg.parallel,
+            sampler=cfg.sampler,
+            episodes=cfg.search_episodes,
+            top_k=cfg.top_k,
+            top_k_episodes=cfg.top_k_episodes,
+            storage=cfg.storage,
+            out=out,
+            seed=cfg.seed,
+            image_size=cfg.image_size,
+        )
+    )
+    wall = time.perf_counter() - t0
+    timer("search", wall, designs_per_min=round(summary["complete"] / (wall / 60), 1))
+    return out
+
+
+def run(
+    cfg: RunConfig, stages: tuple[Stage, ...] = ("collect", "train", "search", "report")
+) -> dict:
+    """Runs the pipeline; returns the per-stage log also written to ``run.json``."""
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    log: dict[str, Any] = {"config": json.loads(json.dumps(dataclasses.asdict(cfg), default=str))}
+    timer = _Timer(log)
+    t0 = time.perf_counter()
+    folders = (
+        collect_stage(cfg, timer)
+        if "collect" in stages
+        else [cfg.out / "data" / t for t in cfg.tasks]
+    )
+    policy = train_stage(cfg, folders, timer) if "train" in stages else cfg.out / "policy"
+    search_dir = search_stage(cfg, policy, timer) if "search" in stages else cfg.out / "search"
+    if "report" in stages:
+        report_stage(cfg, search_dir, timer)
+    log["total_wall_s"] = round(time.perf_counter() - t0, 1)
+    (cfg.out / "run.json").write_text(json.dumps(log, indent=2))
+    print(f"run: done in {log['total_wall_s']:.0f} s; results in {cfg.out.resolve()}")
+    return log
+
+
+def report_stage(cfg: RunConfig, search_dir: Path, timer: _Timer) -> None:
+    try:
+        from optimize.report import ReportConfig, write_report
+    except ImportError:
+        print("run: report: not available in this version; see search/best.json")
+        return
+    t0 = time.perf_counter()
+    write_report(ReportConfig(search_dir=search_dir, out=cfg.out / "report"))
+    timer("report", time.perf_counter() - t0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    base, rest = _split_config(list(sys.argv[1:] if argv is None else argv))
+    cfg = tyro.cli(RunConfig, args=rest, default=base, prog="magic run")
+    run(cfg)
+    return 0

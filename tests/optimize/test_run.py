@@ -1,0 +1,54 @@
+"""magic run: the stages chained, and a rerun that skips finished work."""
+
+import json
+
+import pytest
+
+from optimize.run import PRESETS, RunConfig, _split_config, run
+
+TINY = {
+    "tasks": ("reach",),
+    "episodes": 2,
+    "image_size": 24,
+    "workers": 1,
+    "train_steps": 3,
+    "batch_size": 8,
+    "budget": 2,
+    "parallel": 1,
+    "search_episodes": 1,
+    "top_k": 1,
+    "top_k_episodes": 1,
+    "device": "cpu",
+}
+
+
+@pytest.mark.slow
+def test_pipeline_runs_and_resumes(tmp_path, capsys):
+    """All stages produce their outputs; a second run skips each stage and says so."""
+    cfg = RunConfig(out=tmp_path, **TINY)
+    log = run(cfg)
+    assert {"collect/reach", "train", "search"} <= set(log)
+    assert (tmp_path / "policy" / "checkpoint.pt").exists()
+    best = json.loads((tmp_path / "search" / "best.json").read_text())
+    assert best["complete"] == 2 and best["human"]["trial"] == 0
+    capsys.readouterr()
+    run(cfg)
+    out = capsys.readouterr().out
+    assert out.count("skipping") == 3, out
+
+
+def test_presets_and_config_files(tmp_path):
+    """quick is the default; paper is the paper's scale; a JSON file overrides fields."""
+    assert _split_config([])[0] == PRESETS["quick"]
+    paper, rest = _split_config(["--config", "paper", "--budget", "5"])
+    assert paper.budget == 1000 and paper.parallel == 50 and paper.image_size == 150
+    assert rest == ["--budget", "5"]
+    path = tmp_path / "cfg.json"
+    path.write_text(json.dumps({"budget": 7, "tasks": ["pick"]}))
+    cfg, _ = _split_config([f"--config={path}"])
+    assert cfg.budget == 7 and cfg.tasks == ("pick",)
+    path.write_text(json.dumps({"budgett": 7}))
+    with pytest.raises(SystemExit, match="unknown fields"):
+        _split_config(["--config", str(path)])
+    with pytest.raises(ValueError, match="non-empty subset"):
+        RunConfig(tasks=("fly",))
