@@ -22,6 +22,7 @@ from morphgym.errors import EnvConfigError
 from morphgym.morphology import MorphLike, Morphology
 
 TASKS: tuple[str, ...] = ("reach", "pick", "place", "close")
+ROBOT_GEOM_GROUP = 1  # visual group of every robot geom
 
 _RGBA_ROBOT = (0.82, 0.84, 0.86, 1.0)
 _RGBA_JOINT = (0.25, 0.27, 0.30, 1.0)
@@ -430,6 +431,10 @@ def _add_robot(spec: mujoco.MjSpec, morph: Morphology) -> None:
         )
         act.set_to_position(kp=C.FINGER_KP, dampratio=1.0)
     spec.add_exclude(bodyname1="finger_left", bodyname2="finger_right")
+    # The robot's geoms form their own visual group, so that a render can leave the robot out (the
+    # occlusion measure of morphgym.inspect); cameras show groups 0-2 by default.
+    for geom in base.find_all(mujoco.mjtObj.mjOBJ_GEOM):
+        geom.group = ROBOT_GEOM_GROUP
     # The torso is welded to the world, so MuJoCo's parent-child filter does not cover the shoulder.
     spec.add_exclude(bodyname1="torso", bodyname2="shoulder")
     # Short elbow and wrist links put their neighbours' capsules in contact at the joint housings.

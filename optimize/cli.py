@@ -16,6 +16,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "collect": ("morphgym.collect", "main", "collect expert demonstrations across designs"),
     "train": ("prism.cli", "train_main", "train a PRISM policy on a collected dataset"),
     "optimize": ("optimize.search", "main", "search link lengths with the policy as surrogate"),
+    "inspect": (
+        "morphgym.inspection",
+        "main",
+        "a design's quality sheet: renders, reach, occlusion",
+    ),
     "report": ("optimize.report", "main", "best designs vs the human design, plots and videos"),
 }
 
