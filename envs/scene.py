@@ -63,17 +63,6 @@ class Scene:
                 return True
         return False
 
-    def both_fingers_touch(self, data: mujoco.MjData) -> bool:
-        """Whether both finger pads touch the object (a pinch grasp)."""
-        touching: set[int] = set()
-        for i in range(data.ncon):
-            g1, g2 = int(data.contact.geom1[i]), int(data.contact.geom2[i])
-            if g1 == self.object_geom and g2 in self.finger_geoms:
-                touching.add(g2)
-            elif g2 == self.object_geom and g1 in self.finger_geoms:
-                touching.add(g1)
-        return len(touching) == 2
-
     def inside_cabinet(self, data: mujoco.MjData, index: int, point: np.ndarray) -> bool:
         """Whether a world point lies inside cabinet ``index``'s interior box."""
         site = self.interior_sites[index]

@@ -162,7 +162,3 @@ class Expert(abc.ABC):
                 if mujoco.mj_geomDistance(env.model, env.data, g1, g2, margin, fromto) < margin:
                     return True
         return False
-
-    # ------------------------------------------------------------------ helpers for plans
-    def object_grasped(self) -> bool:
-        return self.env.scene.both_fingers_touch(self.env.data)
