@@ -19,12 +19,23 @@ import morphgym
 from morphgym.morphology import MorphLike, Morphology
 
 Mode = Literal["onboard", "privileged", "expert"]
+Backend = Literal["process", "ray"]
 #: The paper's episodes per design: 500 reach episodes, 200 per manipulation sub-task.
 PAPER_EPISODES = {"reach": 500, "pick": 200, "place": 200, "close": 200}
 
 
 class EvaluationError(ValueError):
     """A bad evaluator argument."""
+
+
+def wilson_interval(successes: int, n: int) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate from ``successes`` out of ``n`` episodes."""
+    if n == 0:
+        return (0.0, 1.0)
+    p, z = successes / n, 1.959963984540054
+    center = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, center - half), min(1.0, center + half))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,13 +56,7 @@ class EvalResult:
     @property
     def interval(self) -> tuple[float, float]:
         """95 % Wilson score interval of the success rate."""
-        n = len(self.successes)
-        if n == 0:
-            return (0.0, 1.0)
-        p, z = self.success_rate, 1.959963984540054
-        center = (p + z * z / (2 * n)) / (1 + z * z / n)
-        half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-        return (max(0.0, center - half), min(1.0, center + half))
+        return wilson_interval(sum(self.successes), len(self.successes))
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self) | {
@@ -141,6 +146,7 @@ def evaluate(
     workers: int = 1,
     envs_per_worker: int = 8,
     image_size: int = 150,
+    backend: Backend = "process",
 ) -> EvalResult:
     """Success rate of ``policy`` (a run folder or checkpoint) on design ``morph`` for ``task``.
 
@@ -151,14 +157,19 @@ def evaluate(
         episodes: seeded episodes (default: the paper's 500 for reach, 200 otherwise).
         seed: first episode seed; episode k uses ``seed + k`` for every design.
         mode: ``onboard`` (π_R, camera), ``privileged`` (π_P) or ``expert`` (scripted, no policy).
-        workers: processes; each loads the policy once. Results do not depend on it.
+        workers: processes (or Ray tasks); each loads the policy once. Results do not depend on it.
         envs_per_worker: envs stepped together per worker (the policy's batch).
-        image_size: onboard image side; must match the policy's training data.
+        image_size: onboard image side [px]; must match the policy's training data.
+        backend: ``process`` (a local process pool, or this process when ``workers == 1``) or
+            ``ray`` (one Ray task per chunk of seeds; joins the cluster of ``RAY_ADDRESS`` or starts
+            a local Ray). Results do not depend on it.
     """
     if task not in morphgym.TASKS:
         raise EvaluationError(f"unknown task {task!r}; valid tasks are {list(morphgym.TASKS)}")
     if mode not in ("onboard", "privileged", "expert"):
         raise EvaluationError(f"mode {mode!r} is not 'onboard', 'privileged' or 'expert'")
+    if backend not in ("process", "ray"):
+        raise EvaluationError(f"backend {backend!r} is not 'process' or 'ray'")
     if (policy is None) != (mode == "expert"):
         raise EvaluationError(
             "give a policy for modes 'onboard'/'privileged' and none for 'expert'"
@@ -174,14 +185,20 @@ def evaluate(
     seeds = list(range(seed, seed + n))
     path = None if policy is None else str(policy)
     args = (path, mode, design, task)
-    if workers == 1:
-        rows = _run_batch(*args, seeds, image_size, envs_per_worker)
+    calls = [
+        (*args, c, image_size, envs_per_worker)
+        for c in (seeds[i::workers] for i in range(workers))
+        if c
+    ]
+    if backend == "ray":
+        from optimize.ray_backend import map_tasks
+
+        rows = [r for batch in map_tasks(_run_batch, calls) for r in batch]
+    elif workers == 1:
+        rows = _run_batch(*calls[0])
     else:
-        chunks = [seeds[i::workers] for i in range(workers)]
         with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-            futures = [
-                pool.submit(_run_batch, *args, c, image_size, envs_per_worker) for c in chunks if c
-            ]
+            futures = [pool.submit(_run_batch, *call) for call in calls]
             rows = [r for f in futures for r in f.result()]
     rows.sort()
     return EvalResult(

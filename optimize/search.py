@@ -62,13 +62,18 @@ class SearchConfig:
     out: Annotated[Path, tyro.conf.arg(help="output folder")] = Path("runs/search")
     seed: Annotated[int, tyro.conf.arg(help="sampler seed and first episode seed")] = 0
     image_size: Annotated[int, tyro.conf.arg(help="onboard image side; match the policy")] = 150
+    workers: Annotated[int, tyro.conf.arg(help="evaluator workers per design")] = 1
+    backend: Annotated[
+        Literal["process", "ray"],
+        tyro.conf.arg(help="evaluator workers: processes, or Ray tasks (RAY_ADDRESS or local)"),
+    ] = "process"
 
     def __post_init__(self) -> None:
         if (self.policy is None) != (self.objective == "expert"):
             raise ValueError(
                 "--policy is needed for objectives onboard/privileged, and not for expert"
             )
-        for name in ("budget", "parallel", "episodes", "top_k_episodes"):
+        for name in ("budget", "parallel", "episodes", "top_k_episodes", "workers"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
 
@@ -85,19 +90,20 @@ def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:
     return samplers[name]()
 
 
+def study_storage(cfg: SearchConfig) -> Any:
+    """The Optuna storage of ``cfg``: its URL, or the journal file ``study.journal`` in ``cfg.out``."""
+    if cfg.storage is not None:
+        return cfg.storage
+    backend = optuna.storages.journal.JournalFileBackend(str(cfg.out / "study.journal"))
+    return optuna.storages.JournalStorage(backend)
+
+
 def open_study(cfg: SearchConfig) -> optuna.Study:
     """Creates or loads the study named ``cfg.study`` in its storage."""
     cfg.out.mkdir(parents=True, exist_ok=True)
-    if cfg.storage is None:
-        path = str(cfg.out / "study.journal")
-        storage: Any = optuna.storages.JournalStorage(
-            optuna.storages.journal.JournalFileBackend(path)
-        )
-    else:
-        storage = cfg.storage
     return optuna.create_study(
         study_name=cfg.study,
-        storage=storage,
+        storage=study_storage(cfg),
         direction="maximize",
         sampler=make_sampler(cfg.sampler, cfg.seed),
         load_if_exists=True,
@@ -115,7 +121,9 @@ def surrogate(cfg: SearchConfig, morph: Morphology, episodes: int) -> dict[str, 
             episodes=episodes,
             seed=cfg.seed,
             mode=cfg.objective,
+            workers=cfg.workers,
             image_size=cfg.image_size,
+            backend=cfg.backend,
         ).success_rate
         for task in TASK_GROUPS[cfg.task]
     }
@@ -140,6 +148,10 @@ def search(cfg: SearchConfig, objective: Objective | None = None) -> dict[str, A
     objectives); it must be picklable when ``parallel > 1``.
     """
     study = open_study(cfg)
+    # What the report needs to re-evaluate and replay designs; the storage URL may hold a password.
+    policy = None if cfg.policy is None else str(cfg.policy.resolve())
+    fields = dataclasses.asdict(cfg) | {"policy": policy}
+    study.set_user_attr("config", {k: v for k, v in fields.items() if k not in ("storage", "out")})
     if not study.trials:
         study.enqueue_trial(Morphology.human().to_dict(), user_attrs={"baseline": "human"})
     finished = [t for t in study.trials if t.state.is_finished()]
