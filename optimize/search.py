@@ -50,7 +50,8 @@ class SearchConfig:
     budget: Annotated[int, tyro.conf.arg(help="designs evaluated in total")] = 20
     parallel: Annotated[int, tyro.conf.arg(help="designs evaluated at once (processes)")] = 1
     sampler: Annotated[
-        Literal["tpe", "gp", "cmaes", "random"], tyro.conf.arg(help="Optuna sampler")
+        Literal["tpe", "gp", "cmaes", "random", "vizier"],
+        tyro.conf.arg(help="Optuna sampler (vizier: OSS Vizier, extra morphgym[vizier])"),
     ] = "tpe"
     episodes: Annotated[int, tyro.conf.arg(help="seeded episodes per design and task")] = 20
     top_k: Annotated[int, tyro.conf.arg(help="best designs re-evaluated before naming one")] = 3
@@ -84,10 +85,17 @@ def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:
         "gp": lambda: optuna.samplers.GPSampler(seed=seed),
         "cmaes": lambda: optuna.samplers.CmaEsSampler(seed=seed),
         "random": lambda: optuna.samplers.RandomSampler(seed=seed),
+        "vizier": lambda: _vizier_sampler(seed),
     }
     if name not in samplers:
         raise ValueError(f"unknown sampler {name!r}; valid samplers are {sorted(samplers)}")
     return samplers[name]()
+
+
+def _vizier_sampler(seed: int) -> optuna.samplers.BaseSampler:
+    from optimize.vizier_sampler import VizierSampler  # lazy: OSS Vizier is an optional extra
+
+    return VizierSampler("DEFAULT", seed=seed)
 
 
 def study_storage(cfg: SearchConfig) -> Any:

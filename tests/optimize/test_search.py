@@ -128,3 +128,16 @@ def test_killed_study_resumes(tmp_path):
     after = [t for t in open_study(cfg).trials if t.state.is_finished()]
     assert len(after) >= 6
     assert all(before[n] == t.params for t in after if (n := t.number) in before)
+
+
+def test_vizier_sampler_names_its_extra_when_missing():
+    """Without OSS Vizier installed, --sampler vizier says which extra to install."""
+    try:
+        import vizier  # noqa: F401
+    except ImportError:
+        from optimize.search import make_sampler
+
+        with pytest.raises(ImportError, match=r"morphgym\[vizier\]"):
+            make_sampler("vizier", 0)
+    else:
+        pytest.skip("vizier is installed here")
