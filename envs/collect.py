@@ -16,7 +16,7 @@ import dataclasses
 import json
 import multiprocessing as mp
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -161,6 +161,28 @@ def run_unit(cfg_key: dict[str, Any], unit: int, out: str) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------- backends
+def _pipelined(
+    units: Iterator[int],
+    workers: int,
+    submit: Callable[[int], Any],
+    wait: Callable[[list], tuple[list, list]],
+    result: Callable[[Any], dict[str, Any]],
+) -> Iterator[dict[str, Any]]:
+    """Keeps ``workers`` units in flight and yields each unit's statistics as it finishes."""
+    pending: list = []
+    while True:
+        while len(pending) < workers:
+            unit = next(units, None)
+            if unit is None:
+                break
+            pending.append(submit(unit))
+        if not pending:
+            return
+        done, pending = wait(pending)
+        for handle in done:
+            yield result(handle)
+
+
 def _process_results(cfg: CollectConfig, units: Iterator[int]) -> Iterator[dict[str, Any]]:
     key, out = cfg.dataset_key(), str(cfg.out)
     if cfg.workers == 1:  # in this process: no pickling, and a kill leaves no orphan workers
@@ -169,19 +191,19 @@ def _process_results(cfg: CollectConfig, units: Iterator[int]) -> Iterator[dict[
         return
     # spawn: a forked child inherits the parent's GL state and can hang in the renderer.
     with cf.ProcessPoolExecutor(cfg.workers, mp_context=mp.get_context("spawn")) as pool:
-        pending: set[cf.Future] = set()
+
+        def wait(pending: list) -> tuple[list, list]:
+            done, rest = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            return list(done), list(rest)
+
         try:
-            while True:
-                while len(pending) < cfg.workers:
-                    unit = next(units, None)
-                    if unit is None:
-                        break
-                    pending.add(pool.submit(run_unit, key, unit, out))
-                if not pending:
-                    return
-                done, pending = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
-                for future in done:
-                    yield future.result()
+            yield from _pipelined(
+                units,
+                cfg.workers,
+                lambda u: pool.submit(run_unit, key, u, out),
+                wait,
+                cf.Future.result,
+            )
         finally:
             pool.shutdown(cancel_futures=True)
 
@@ -193,21 +215,18 @@ def _ray_results(cfg: CollectConfig, units: Iterator[int]) -> Iterator[dict[str,
         ray.init(address=cfg.ray_address, include_dashboard=False, log_to_driver=False)
     remote = ray.remote(num_cpus=1)(run_unit)
     key, out = cfg.dataset_key(), str(cfg.out.resolve())
-    pending: list = []
+    started: list = []
+
+    def submit(unit: int) -> Any:
+        started.append(remote.remote(key, unit, out))
+        return started[-1]
+
     try:
-        while True:
-            while len(pending) < cfg.workers:
-                unit = next(units, None)
-                if unit is None:
-                    break
-                pending.append(remote.remote(key, unit, out))
-            if not pending:
-                return
-            done, pending = ray.wait(pending, num_returns=1)
-            for ref in done:
-                yield ray.get(ref)
+        yield from _pipelined(
+            units, cfg.workers, submit, lambda p: ray.wait(p, num_returns=1), ray.get
+        )
     finally:
-        ray.get(pending)  # let units already started finish, so no shard lands after the summary
+        ray.get(started)  # let units already started finish, so no shard lands after the summary
 
 
 # ---------------------------------------------------------------------------- the driver
