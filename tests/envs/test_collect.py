@@ -155,9 +155,16 @@ def test_process_and_ray_backends_agree(tmp_path):
     serial = small(tmp_path / "serial", morph="random", task="pick", episodes=3)
     collect(serial)
     collect(small(tmp_path / "pool", morph="random", task="pick", episodes=3, workers=2))
-    collect(
-        small(tmp_path / "ray", morph="random", task="pick", episodes=3, workers=2, backend="ray")
-    )
+    import ray
+
+    try:
+        collect(
+            small(
+                tmp_path / "ray", morph="random", task="pick", episodes=3, workers=2, backend="ray"
+            )
+        )
+    finally:
+        ray.shutdown()  # collect started a local Ray; leave none behind for other tests
     reference = read_all(tmp_path / "serial")
     assert len(reference) == 3
     for other in ("pool", "ray"):

@@ -93,6 +93,8 @@ def test_ray_backend_equals_serial():
     serial = evaluate(
         None, Morphology(bicep=0.2), "reach", episodes=4, mode="expert", image_size=24
     )
+    if ray.is_initialized():  # another test's local Ray, started with other settings
+        ray.shutdown()
     ray.init(num_cpus=2, include_dashboard=False)
     try:
         remote = evaluate(
