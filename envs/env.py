@@ -14,6 +14,7 @@ from morphgym.controller import IKController
 from morphgym.errors import ActionError, EnvConfigError
 from morphgym.mjcf import TASKS, build_model
 from morphgym.morphology import MorphLike, Morphology
+from morphgym.rendering import CameraRenderer
 from morphgym.scene import Scene
 from morphgym.spatial import shorten_rotation, yaw_quat
 from morphgym.tasks import TASK_CLASSES
@@ -121,8 +122,8 @@ class MorphEnv(gym.Env):
         self.action_space = spaces.Box(ACTION_LOW, ACTION_HIGH, dtype=np.float32)
         self._task_onehot = np.eye(4, dtype=np.float32)[self.task.index]
         self.model: mujoco.MjModel | None = None
-        self._onboard: mujoco.Renderer | None = None
-        self._overview: mujoco.Renderer | None = None
+        self._onboard: CameraRenderer | None = None
+        self._overview: CameraRenderer | None = None
         self._last_obs: dict[str, Any] | None = None
         initial = Morphology.human() if morph is None or self.random_morph else morph
         self._load(Morphology.from_any(initial))
@@ -139,9 +140,14 @@ class MorphEnv(gym.Env):
         self.data = mujoco.MjData(model)
         self.scene = Scene(model)
         self.controller = IKController(model, dt=1.0 / C.CONTROL_HZ)
-        self._close_renderers()
-        self._onboard = mujoco.Renderer(model, self.image_size, self.image_size)
-        self._warnings = np.zeros(len(self.data.warning), dtype=np.int64)
+        # A design switch keeps the renderers' GL contexts (see morphgym.rendering).
+        if self._onboard is None:
+            self._onboard = CameraRenderer(model, self.image_size, self.image_size)
+        else:
+            self._onboard.set_model(model)
+        if self._overview is not None:
+            self._overview.set_model(model)
+        self._warnings = self.data.warning.number.copy()
 
     def _close_renderers(self) -> None:
         for renderer in (self._onboard, self._overview):
@@ -251,7 +257,7 @@ class MorphEnv(gym.Env):
         self.data.ctrl[self.scene.arm_actuators] = self.controller.q_cmd
         mujoco.mj_step(self.model, self.data, nstep=_SETTLE_STEPS)
         mujoco.mj_forward(self.model, self.data)
-        self._warnings[:] = [w.number for w in self.data.warning]
+        self._warnings = self.data.warning.number.copy()
         self.controller.reset(self.data)
         self.data.ctrl[self.scene.arm_actuators] = self.controller.q_cmd
         obs = self._observe()
@@ -296,7 +302,7 @@ class MorphEnv(gym.Env):
         return obs, float(success), bool(success), False, info
 
     def _unstable(self) -> bool:
-        counts = np.array([w.number for w in self.data.warning], dtype=np.int64)
+        counts = self.data.warning.number.copy()
         grew = bool(np.any(counts > self._warnings))
         self._warnings = counts
         return grew or not (
@@ -335,7 +341,7 @@ class MorphEnv(gym.Env):
         if self.render_mode != "rgb_array":
             return None
         if self._overview is None:
-            self._overview = mujoco.Renderer(self.model, *C.OVERVIEW_SIZE)
+            self._overview = CameraRenderer(self.model, *C.OVERVIEW_SIZE)
         self._overview.update_scene(self.data, camera="overview")
         return self._overview.render()
 

@@ -77,8 +77,13 @@ def _run_batch(
     """Episodes ``seeds`` on ``envs_per_worker`` envs stepped together; (seed, success, steps)."""
     policy = None
     if mode != "expert":
+        import torch
+
         from prism import load_policy
 
+        # One thread: with MuJoCo (or another worker) on the other core, torch's second OpenMP
+        # thread stalls every op (a batch of 8 took 77–210 ms instead of 4 ms; docs/performance.md).
+        torch.set_num_threads(1)
         policy = _POLICIES.get(policy_path) or _POLICIES.setdefault(
             policy_path, load_policy(policy_path)
         )

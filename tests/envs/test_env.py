@@ -229,3 +229,14 @@ def test_image_size_and_onboard_camera():
     with mujoco.Renderer(u.model, 40, 40) as r:
         r.update_scene(u.data, camera="onboard")
         np.testing.assert_array_equal(r.render(), obs["image"])
+
+
+def test_onboard_image_after_a_design_switch():
+    """After a design switch the kept GL context renders exactly what a fresh renderer does."""
+    env = make("pick", image_size=40)
+    env.reset(seed=0)
+    obs, _ = env.reset(seed=1, options={"morph": Morphology(torso=0.2, bicep=0.3)})
+    u = env.unwrapped
+    with mujoco.Renderer(u.model, 40, 40) as r:
+        r.update_scene(u.data, camera="onboard")
+        np.testing.assert_array_equal(r.render(), obs["image"])

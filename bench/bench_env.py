@@ -1,0 +1,698 @@
+"""Env step, design switch and peers: where the time of ``MorphEnv`` goes, against what it must cost.
+
+Three measurements in one process, each a ratio of figures taken in the same run (the machine is
+shared and noisy; every time is the median over many calls):
+
+1. **Env step** (issue 7: ≤ 1.25×). ``env.step`` of the registered env (gymnasium wrappers included)
+   driven by the task's scripted expert, against the sum of its unavoidable parts timed on the same
+   env instance, inside the same steps: the 25 physics substeps (``mujoco.mj_step(..., nstep=25)``),
+   the IK solve (``controller.step``) and one onboard render (``update_scene`` + ``render``). The
+   other calls of the step (``mj_forward``, the stability check, the task's success test, the
+   privileged dict) are timed too, so a regression shows where. Blocks of plain and instrumented
+   steps alternate; the ratio is the median over steps of (step / unavoidable parts), paired within
+   each instrumented step, and the plain steps check that the instrumentation costs nothing.
+2. **Design switch** (≤ 50 ms). ``reset(options={"morph": new})`` for designs never seen (MJCF
+   generation and compilation included) and for designs already compiled (``build_model`` cache
+   hit), each paired with a reset of the same seed that keeps the design. Three variants (``FIXES``,
+   put into the classes by ``apply_fixes``): the env as it is; fix 1 (one GL context for the env's
+   life, a switch rebuilds only the MjrContext and the MjvScene); fixes 1 + 2 (reset-time IK stops
+   once converged). Each variant's observations are compared with the stock env's.
+   Also the onboard render with parts of the scene left out (what a cheaper image would save).
+3. **Peers** (≥ 5× Fetch, ≥ 30× robosuite Lift, in steps/s at 150²). ``bench_peers.py`` runs in a
+   separate virtual environment (mujoco 3.3.7; created at ``--peers-venv`` if missing: ~2 min and
+   ~1.3 GB once) between two blocks of our env stepped with random actions, all three with a 150²
+   image each step; steps/s in wall time and per CPU-second (what CPU-hours bill).
+
+    python bench/bench_env.py [--task pick] [--steps 600] [--switches 12] [--no-peers]
+
+Writes ``bench/results/bench_env.json``; docs/performance.md holds the latest table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import copy
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+import types
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+# isort: off
+import morphgym  # first: it chooses the GL backend before mujoco is imported
+
+import gymnasium as gym
+import mink
+import mujoco
+import numpy as np
+
+# isort: on
+import morphgym.controller as ctl
+import morphgym.env as env_module
+import morphgym.mjcf as mjcf
+from morphgym import constants as C
+from morphgym.controller import IKController
+from morphgym.mjcf import build_model
+from morphgym.morphology import Morphology
+from morphgym.scene import Scene
+
+TARGETS = {"step_over_parts": 1.25, "switch_ms": 50.0, "vs_fetch": 5.0, "vs_lift": 30.0}
+UNAVOIDABLE = ("physics (mj_step x25)", "IK (controller.step)", "render (update_scene + render)")
+PART_ORDER = (
+    UNAVOIDABLE[0],
+    UNAVOIDABLE[1],
+    "  of which collision limit",
+    UNAVOIDABLE[2],
+    "mj_forward",
+    "stability check",
+    "task success test",
+    "privileged dict",
+    "rest (action check, obs dict, wrappers)",
+)
+PEER_PACKAGES = ("mujoco==3.3.7", "gymnasium-robotics", "robosuite")
+ROOT = Path(__file__).resolve().parent
+
+
+# ---------------------------------------------------------------------------------------- timing
+class Probe:
+    """Wall times [s] of named calls during the current env step (reset before each step)."""
+
+    def __init__(self) -> None:
+        self.times: dict[str, float] = {}
+
+    def wrap(self, name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.times[name] = self.times.get(name, 0.0) + time.perf_counter() - t0
+
+        return timed
+
+
+class _TimedMujoco(types.SimpleNamespace):
+    """Stands in for the ``mujoco`` module inside morphgym/env.py: times mj_step and mj_forward."""
+
+    def __init__(self, probe: Probe) -> None:
+        super().__init__(
+            mj_step=probe.wrap(UNAVOIDABLE[0], mujoco.mj_step),
+            mj_forward=probe.wrap("mj_forward", mujoco.mj_forward),
+        )
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(mujoco, name)
+
+
+class Instrumented:
+    """While entered, the env instance's step calls report their wall time to ``probe``."""
+
+    def __init__(self, env: gym.Env, probe: Probe) -> None:
+        self.u, self.probe = env.unwrapped, probe
+
+    def __enter__(self) -> Instrumented:
+        u, p = self.u, self.probe
+        env_module.mujoco = _TimedMujoco(p)  # type: ignore[assignment]
+        u.controller.step = p.wrap(UNAVOIDABLE[1], type(u.controller).step.__get__(u.controller))
+        render = type(u._onboard)
+        u._onboard.update_scene = p.wrap(UNAVOIDABLE[2], render.update_scene.__get__(u._onboard))
+        u._onboard.render = p.wrap(UNAVOIDABLE[2], render.render.__get__(u._onboard))
+        u._unstable = p.wrap("stability check", type(u)._unstable.__get__(u))
+        u.privileged = p.wrap("privileged dict", type(u).privileged.__get__(u))
+        u.task.update = p.wrap("task success test", type(u.task).update.__get__(u.task))
+        ik = u.controller
+        ik.limits[2].compute_qp_inequalities = p.wrap(
+            "  of which collision limit",
+            type(ik.limits[2]).compute_qp_inequalities.__get__(ik.limits[2]),
+        )
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        env_module.mujoco = mujoco
+        u = self.u
+        for obj, names in (
+            (u.controller, ("step",)),
+            (u._onboard, ("update_scene", "render")),
+            (u, ("_unstable", "privileged")),
+            (u.task, ("update",)),
+            (u.controller.limits[2], ("compute_qp_inequalities",)),
+        ):
+            for name in names:
+                obj.__dict__.pop(name, None)
+
+
+def median_ms(values: list[float]) -> float:
+    return float(np.median(values)) * 1e3
+
+
+# ---------------------------------------------------------------------------------- 1. env step
+def bench_step(task: str, steps: int, image_size: int, per_block: int = 20) -> dict[str, Any]:
+    env = gym.make(morphgym.ENV_IDS[task], image_size=image_size)
+    expert = morphgym.make_expert(env)
+    probe = Probe()
+    seed = 0
+    obs, info = env.reset(seed=seed)
+    expert.reset(obs, info)
+    plain: list[float] = []
+    instrumented: list[float] = []
+    parts: dict[str, list[float]] = {}
+    ratios: list[float] = []
+    for block in range(2 * max(steps // (2 * per_block), 1)):
+        timed = block % 2 == 1
+        with Instrumented(env, probe) if timed else contextlib.nullcontext():
+            for _ in range(per_block):
+                action = expert.act(obs)
+                probe.times = {}
+                t0 = time.perf_counter()
+                obs, _, terminated, truncated, info = env.step(action)
+                total = time.perf_counter() - t0
+                if not timed:
+                    plain.append(total)
+                elif len(probe.times) >= 6:  # a complete step (not a sim_unstable early return)
+                    instrumented.append(total)
+                    for name, value in probe.times.items():
+                        parts.setdefault(name, []).append(value)
+                    measured = sum(v for k, v in probe.times.items() if not k.startswith(" "))
+                    parts.setdefault("rest (action check, obs dict, wrappers)", []).append(
+                        total - measured
+                    )
+                    ratios.append(total / sum(probe.times[k] for k in UNAVOIDABLE))
+                if terminated or truncated:
+                    seed += 1
+                    obs, info = env.reset(seed=seed)
+                    expert.reset(obs, info)
+    u = env.unwrapped
+    unstable_ms = _compare_calls(
+        lambda: u._unstable(), lambda: _unstable_vectorised(u), repeats=3000
+    )
+    env.close()
+    unavoidable = sum(median_ms(parts[k]) for k in UNAVOIDABLE)
+    return {
+        "task": task,
+        "image_size": image_size,
+        "steps_timed": len(plain) + len(instrumented),
+        "step_ms": median_ms(plain),
+        "step_ms_instrumented": median_ms(instrumented),
+        "steps_per_s": 1e3 / median_ms(plain),
+        "parts_ms": {k: median_ms(parts[k]) for k in PART_ORDER if k in parts},
+        "unavoidable_ms": unavoidable,
+        "ratio": float(np.median(ratios)),
+        "ratio_of_medians": median_ms(plain) / unavoidable,
+        "target": TARGETS["step_over_parts"],
+        "fix_stability_check_ms": unstable_ms,
+    }
+
+
+def _unstable_vectorised(u: Any) -> bool:
+    """``MorphEnv._unstable`` reading all warning counters as one array (proposed fix)."""
+    counts = u.data.warning.number.copy()
+    grew = bool(np.any(counts > u._warnings))
+    u._warnings = counts
+    return grew or not (np.all(np.isfinite(u.data.qpos)) and np.all(np.isfinite(u.data.qvel)))
+
+
+def _compare_calls(
+    old: Callable[[], Any], new: Callable[[], Any], repeats: int
+) -> dict[str, float]:
+    """Median wall time [ms] of two callables, interleaved."""
+    a, b = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        old()
+        t1 = time.perf_counter()
+        new()
+        b.append(time.perf_counter() - t1)
+        a.append(t1 - t0)
+    return {"before": median_ms(a), "after": median_ms(b)}
+
+
+# ------------------------------------------------------------------------------ 2. design switch
+class OnboardRenderer:
+    """The proposed onboard renderer: one GL context for the env's life, model swapped in place.
+
+    Same calls as ``mujoco.Renderer`` (``update_scene(data, camera)``, ``render()``, ``close()``)
+    plus ``set_model``. A new GL context costs ~150 ms on llvmpipe (context set-up and shader
+    compilation on its first frame); a new MjrContext and MjvScene for the same context ~5 ms.
+    """
+
+    MAX_GEOM = 1000  # the scene has ~50 geoms; mujoco.Renderer's 10000 costs ~15 ms to allocate
+
+    def __init__(self, model: mujoco.MjModel, height: int, width: int) -> None:
+        self._gl = mujoco.GLContext(width, height)
+        self._rect = mujoco.MjrRect(0, 0, width, height)
+        self._pixels = np.empty((height, width, 3), dtype=np.uint8)
+        self._option = mujoco.MjvOption()
+        self._perturb = mujoco.MjvPerturb()
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._context: mujoco.MjrContext | None = None
+        self.set_model(model)
+
+    def set_model(self, model: mujoco.MjModel) -> None:
+        self._gl.make_current()
+        if self._context is not None:
+            self._context.free()
+        self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        self._scene = mujoco.MjvScene(model, maxgeom=self.MAX_GEOM)
+        self._model = model
+
+    def update_scene(self, data: mujoco.MjData, camera: str) -> None:
+        self._camera.fixedcamid = self._model.camera(camera).id
+        mujoco.mjv_updateScene(
+            self._model,
+            data,
+            self._option,
+            self._perturb,
+            self._camera,
+            mujoco.mjtCatBit.mjCAT_ALL,
+            self._scene,
+        )
+
+    def render(self) -> np.ndarray:
+        self._gl.make_current()
+        mujoco.mjr_render(self._rect, self._scene, self._context)
+        mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
+        return self._pixels[::-1].copy()  # GL rows run bottom-up
+
+    def close(self) -> None:
+        if self._context is not None:
+            self._gl.make_current()
+            self._context.free()
+            self._context = None
+            self._gl.free()
+
+
+def _load_keeping_gl(self: Any, morph: Morphology) -> None:
+    """``MorphEnv._load`` with fix 1: the onboard renderer swaps models in place."""
+    self.morph = morph
+    self._morph_obs = morph.to_array().astype(np.float32)
+    # Through env_module, as the stock _load, so that _switch_probe times the same calls.
+    model = env_module.build_model(morph, self.task_name)
+    if model is self.model:
+        return
+    self.model = model
+    self.data = env_module.mujoco.MjData(model)
+    self.scene = env_module.Scene(model)
+    self.controller = env_module.IKController(model, dt=1.0 / C.CONTROL_HZ)
+    if self._overview is not None:
+        self._overview.close()
+        self._overview = None
+    if isinstance(self._onboard, OnboardRenderer):
+        self._onboard.set_model(model)
+    else:
+        if self._onboard is not None:
+            self._onboard.close()
+        self._onboard = OnboardRenderer(model, self.image_size, self.image_size)
+    self._warnings = np.zeros(len(self.data.warning), dtype=np.int64)
+
+
+IK_EXIT_STEP = 1e-3  # [rad] fix 2: reset-time IK stops once no joint moves more than this
+
+
+def _solve_until_still(self: IKController, iterations: int, dt: float) -> None:
+    """``IKController._solve`` with fix 2: a multi-iteration solve (reset-time ``solve_pose``)
+    stops once an iteration moves no joint more than ``IK_EXIT_STEP``; one-iteration solves (the
+    env step) are unchanged."""
+    tasks = [self.ee_task, self.posture_task]
+    for _ in range(iterations):
+        self._set_posture_target()
+        try:
+            vel = mink.solve_ik(
+                self.configuration, tasks, dt, ctl._SOLVER, 1e-3, limits=self.limits
+            )
+        except mink.NoSolutionFound:
+            try:
+                vel = mink.solve_ik(
+                    self.configuration, tasks, dt, ctl._SOLVER, 1e-3, limits=self.limits[:2]
+                )
+            except mink.NoSolutionFound:
+                vel = np.zeros(self.model.nv)
+        self.configuration.integrate_inplace(vel, dt)
+        if iterations > 1 and float(np.max(np.abs(vel))) * dt < IK_EXIT_STEP:
+            return
+
+
+STOCK = {
+    "_load": env_module.MorphEnv._load,
+    "_unstable": env_module.MorphEnv._unstable,
+    "_solve": IKController._solve,
+}
+FIXES = {
+    "stock": {},
+    "fix 1 (keep GL context)": {"_load": _load_keeping_gl},
+    "fix 1 + 2 (early-exit reset IK)": {"_load": _load_keeping_gl, "_solve": _solve_until_still},
+}
+
+
+def apply_fixes(name: str) -> None:
+    """Puts the proposed fixes of variant ``name`` (a key of FIXES) into the classes, or the stock
+    code back for "stock". The stability check is vectorised in every fixed variant."""
+    chosen = {**STOCK, **FIXES[name]}
+    if name != "stock":
+        chosen["_unstable"] = _unstable_vectorised
+    env_module.MorphEnv._load = chosen["_load"]  # type: ignore[method-assign]
+    env_module.MorphEnv._unstable = chosen["_unstable"]  # type: ignore[method-assign]
+    IKController._solve = chosen["_solve"]  # type: ignore[method-assign]
+
+
+def _switch_probe(probe: Probe) -> None:
+    """Times the parts of a design switch: build_model, MjData, Scene, IKController, renderer."""
+    env_module.build_model = probe.wrap("build_model (MJCF + compile)", build_model)
+    env_module.Scene = probe.wrap("Scene + IKController + MjData", Scene)
+    env_module.IKController = probe.wrap("Scene + IKController + MjData", IKController)
+    env_module.mujoco = types.SimpleNamespace(  # type: ignore[assignment]
+        **{k: getattr(mujoco, k) for k in dir(mujoco) if not k.startswith("__")}
+    )
+    env_module.mujoco.MjData = probe.wrap("Scene + IKController + MjData", mujoco.MjData)
+    env_module.mujoco.Renderer = probe.wrap("renderer", mujoco.Renderer)
+    OnboardRenderer.set_model = probe.wrap("renderer", _SET_MODEL)  # type: ignore[method-assign]
+    env_module.MorphEnv._load = probe.wrap("_load (whole switch)", env_module.MorphEnv._load)
+
+
+def _unprobe(load: Callable[..., Any]) -> None:
+    env_module.build_model = build_model
+    env_module.Scene = Scene
+    env_module.IKController = IKController
+    env_module.mujoco = mujoco
+    OnboardRenderer.set_model = _SET_MODEL  # type: ignore[method-assign]
+    env_module.MorphEnv._load = load  # type: ignore[method-assign]
+
+
+_SET_MODEL = OnboardRenderer.set_model
+
+
+def _timed_reset(env: gym.Env, seed: int, options: dict | None) -> dict[str, float]:
+    probe = Probe()
+    load = env_module.MorphEnv._load
+    _switch_probe(probe)
+    try:
+        t0 = time.perf_counter()
+        env.reset(seed=seed, options=options)
+        total = time.perf_counter() - t0
+    finally:
+        _unprobe(load)
+    return {"reset total": total, **probe.times}
+
+
+def _switch_times(task: str, image_size: int, switches: int, variant: str) -> dict[str, Any]:
+    """Each switch is paired with a reset of the same seed that keeps the design (same task set-up,
+    same reset-time IK), so new - same is what the switch adds."""
+    apply_fixes(variant)
+    mjcf._xml.cache_clear()  # the same designs for every variant, each compiled afresh
+    mjcf._model.cache_clear()
+    env = gym.make(morphgym.ENV_IDS[task], image_size=image_size)
+    env.reset(seed=0)
+    rng = np.random.default_rng(100)
+    seen = [Morphology.sample(rng) for _ in range(2)]
+    for m in seen:  # compiled now: later switches to them hit the cache
+        env.reset(seed=0, options={"morph": m})
+    rows: dict[str, list[dict[str, float]]] = {"new": [], "cached": [], "same": []}
+    added: dict[str, list[float]] = {"new": [], "cached": []}
+    for i in range(switches):
+        for kind, morph in (("new", Morphology.sample(rng)), ("cached", seen[i % 2])):
+            switched = _timed_reset(env, i, {"morph": morph})
+            same = _timed_reset(env, i, None)
+            rows[kind].append(switched)
+            rows["same"].append(same)
+            added[kind].append(switched["reset total"] - same["reset total"])
+    env.close()
+    apply_fixes("stock")
+    out: dict[str, Any] = {}
+    for kind, values in rows.items():
+        names = sorted({k for r in values for k in r})
+        out[kind] = {k: median_ms([r.get(k, 0.0) for r in values]) for k in names}
+    out["switch_new_ms"] = median_ms(added["new"])
+    out["switch_cached_ms"] = median_ms(added["cached"])
+    out["reset_same_design_ms"] = out["same"]["reset total"]
+    out["reset_new_design_ms"] = out["new"]["reset total"]
+    return out
+
+
+def _same_observations(task: str, image_size: int, variant: str) -> dict[str, Any]:
+    """Whether a fixed variant gives the stock env's observations after design switches (images
+    too), and the largest difference of the arm joints right after reset [rad]."""
+    rng = np.random.default_rng(7)
+    designs = [Morphology.sample(rng) for _ in range(2)]
+    apply_fixes("stock")
+    stock = gym.make(morphgym.ENV_IDS[task], image_size=image_size)
+    apply_fixes(variant)
+    fixed = gym.make(morphgym.ENV_IDS[task], image_size=image_size)
+    same, dq = True, 0.0
+    for design in designs:
+        for env, name in ((stock, "stock"), (fixed, variant)):
+            apply_fixes(name)
+            env.reset(seed=3, options={"morph": design})
+        arm = stock.unwrapped.scene.arm_qpos
+        q_stock, q_fixed = stock.unwrapped.data.qpos[arm], fixed.unwrapped.data.qpos[arm]
+        dq = max(dq, float(np.max(np.abs(q_stock - q_fixed))))
+        stock.action_space.seed(3)
+        for _ in range(5):
+            action = stock.action_space.sample()
+            apply_fixes("stock")
+            a = stock.step(action)[0]
+            apply_fixes(variant)
+            b = fixed.step(action)[0]
+        same &= bool(np.array_equal(a["image"], b["image"]))
+        same &= all(np.array_equal(a["privileged"][k], b["privileged"][k]) for k in a["privileged"])
+    for env in (stock, fixed):
+        env.close()
+    apply_fixes("stock")
+    return {"identical": same, "max_arm_dq_after_reset_rad": dq}
+
+
+def bench_switch(task: str, image_size: int, switches: int) -> dict[str, Any]:
+    result: dict[str, Any] = {"switches": switches, "target_ms": TARGETS["switch_ms"]}
+    result["variants"] = {v: _switch_times(task, image_size, switches, v) for v in FIXES}
+    result["same_observations"] = {v: _same_observations(task, image_size, v) for v in FIXES}
+    return result
+
+
+# ------------------------------------------------------------------------------- render variants
+def bench_render(task: str, image_size: int, frames: int = 300) -> dict[str, float]:
+    """Median wall time [ms] of the onboard render (update_scene + render) of the human design with
+    parts of the scene left out: what a cheaper image would save (each changes the images)."""
+    base = build_model(None, task)
+    skybox = mujoco.mjtRndFlag.mjRND_SKYBOX
+
+    def variant(textures: bool, sky: bool, geoms: bool) -> Callable[[], Any]:
+        model = copy.deepcopy(base)
+        option = mujoco.MjvOption()
+        if not textures:
+            model.mat_texid[:] = -1
+        if not geoms:
+            model.geom_group[:] = 5
+            option.geomgroup[5] = 0
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        renderer = mujoco.Renderer(model, image_size, image_size)
+        renderers.append(renderer)
+
+        def render() -> None:
+            renderer.update_scene(data, camera="onboard", scene_option=option)
+            renderer.scene.flags[skybox] = sky
+            renderer.render()
+
+        return render
+
+    renderers: list[mujoco.Renderer] = []
+    variants = {
+        "as is": variant(True, True, True),
+        "no skybox": variant(True, False, True),
+        "no textures (floor checker), no skybox": variant(False, False, True),
+        "no geoms, no skybox (per-frame floor)": variant(False, False, False),
+    }
+    times: dict[str, list[float]] = {k: [] for k in variants}
+    for _ in range(frames):
+        for name, render in variants.items():
+            t0 = time.perf_counter()
+            render()
+            times[name].append(time.perf_counter() - t0)
+    for renderer in renderers:
+        renderer.close()
+    return {k: median_ms(v[10:]) for k, v in times.items()}
+
+
+# -------------------------------------------------------------------------------------- 3. peers
+def ensure_peer_venv(path: Path) -> dict[str, Any]:
+    python = path / "bin" / "python"
+    if python.exists():
+        return {"created": False}
+    print(f"bench_env: creating {path} for the peers ({' '.join(PEER_PACKAGES)}), ~2 min once")
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "venv", str(path)], check=True)
+    subprocess.run([str(python), "-m", "pip", "install", "-q", *PEER_PACKAGES], check=True)
+    size = subprocess.run(["du", "-sm", str(path)], capture_output=True, text=True).stdout
+    return {"created": True, "seconds": time.perf_counter() - t0, "MiB": int(size.split()[0])}
+
+
+def our_random_steps(task: str, image_size: int, steps: int) -> tuple[list[float], list[float]]:
+    """Wall and CPU seconds of each step, random actions."""
+    env = gym.make(morphgym.ENV_IDS[task], image_size=image_size)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    times, cpu = [], []
+    for i in range(steps):
+        action = env.action_space.sample()
+        c0 = time.process_time()
+        t0 = time.perf_counter()
+        _, _, terminated, truncated, _ = env.step(action)
+        times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+        if terminated or truncated:
+            env.reset(seed=i)
+    env.close()
+    return times[10:], cpu[10:]
+
+
+def bench_peers(task: str, image_size: int, steps: int, venv: Path, lift_steps: int) -> dict:
+    venv_info = ensure_peer_venv(venv)
+    ours, ours_cpu = our_random_steps(task, image_size, steps)
+    run = subprocess.run(
+        [
+            str(venv / "bin" / "python"),
+            str(ROOT / "bench_peers.py"),
+            "--fetch-steps",
+            str(steps),
+            "--lift-steps",
+            str(lift_steps),
+            "--size",
+            str(image_size),
+        ],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")},
+    )
+    if run.returncode != 0:
+        raise RuntimeError(f"bench_peers.py failed:\n{run.stderr[-3000:]}")
+    peers = json.loads(run.stdout.strip().splitlines()[-1])
+    more, more_cpu = our_random_steps(task, image_size, steps)
+    ours, ours_cpu = ours + more, ours_cpu + more_cpu
+    ours_rate = 1e3 / median_ms(ours)
+    ours_cpu_rate = 1e3 / median_ms(ours_cpu)
+    return {
+        "ours_steps_per_cpu_s": ours_cpu_rate,
+        "vs_fetch_cpu": ours_cpu_rate / peers["fetch"]["steps_per_cpu_s"],
+        "vs_lift_cpu": ours_cpu_rate / peers["lift"]["steps_per_cpu_s"],
+        "venv": str(venv),
+        "venv_setup": venv_info,
+        "ours_steps_per_s": ours_rate,
+        "ours_step_ms": median_ms(ours),
+        "peers": peers,
+        "vs_fetch": ours_rate / peers["fetch"]["steps_per_s"],
+        "vs_lift": ours_rate / peers["lift"]["steps_per_s"],
+        "targets": {"vs_fetch": TARGETS["vs_fetch"], "vs_lift": TARGETS["vs_lift"]},
+    }
+
+
+# -------------------------------------------------------------------------------------- report
+def print_report(result: dict[str, Any]) -> None:
+    s = result["step"]
+    print(
+        f"\nEnv step: {s['task']}, {s['image_size']}² image, expert actions, {s['steps_timed']} steps"
+    )
+    print(f"  {'part':<44} {'ms':>7}")
+    for name, ms in s["parts_ms"].items():
+        mark = "*" if name in UNAVOIDABLE else " "
+        print(f"  {mark}{name:<43} {ms:7.3f}")
+    plain, timed = s["step_ms"], s["step_ms_instrumented"]
+    print(f"  {'env.step (plain) / (instrumented)':<44} {plain:7.3f} / {timed:.3f}")
+    print(f"  {'* unavoidable parts':<44} {s['unavoidable_ms']:7.3f}")
+    print(
+        f"  step / unavoidable: {s['ratio']:.3f} (paired per step), "
+        f"{s['ratio_of_medians']:.3f} (plain medians); target <= {s['target']}"
+    )
+    print("  onboard render with parts of the scene left out (changes the image):")
+    for name, ms in result["render_variants_ms"].items():
+        print(f"    {name:<42} {ms:7.3f}")
+    f = s["fix_stability_check_ms"]
+    print(f"  proposed: vectorised stability check {f['before']:.3f} -> {f['after']:.3f} ms")
+    if "switch" in result:
+        w = result["switch"]
+        variants = list(w["variants"])
+        print(
+            f"\nDesign switch ({s['task']}): reset(options={{'morph': m}}), median of {w['switches']}"
+        )
+        print(f"  {'ms':<40}" + "".join(f"{v[:22]:>24}" for v in variants))
+        for key, label in (
+            ("switch_new_ms", "switch to a new design (adds)"),
+            ("switch_cached_ms", "switch to a compiled design (adds)"),
+            ("reset_same_design_ms", "reset keeping the design"),
+            ("reset_new_design_ms", "reset with a new design (total)"),
+        ):
+            print(f"  {label:<40}" + "".join(f"{w['variants'][v][key]:24.1f}" for v in variants))
+        parts = sorted({p for v in variants for p in w["variants"][v]["new"]} - {"reset total"})
+        for part in parts:
+            print(
+                f"    new design: {part:<28}"
+                + "".join(f"{w['variants'][v]['new'].get(part, 0.0):24.1f}" for v in variants)
+            )
+        print(f"  target <= {w['target_ms']} ms")
+        for v, check in w["same_observations"].items():
+            print(
+                f"  {v}: observations identical to stock: {check['identical']}, "
+                f"max arm |dq| after reset {check['max_arm_dq_after_reset_rad']:.4f} rad"
+            )
+    if "peers" in result:
+        p = result["peers"]
+        print(f"\nPeers, {s['image_size']}² image each step, random actions (median step)")
+        print(
+            f"  {'env':<56} {'steps/s':>8} {'ours/it':>8} {'per CPU-s':>10} {'ours/it':>8} "
+            f"{'target':>7}"
+        )
+        print(
+            f"  {'morphgym ' + s['task'] + ' (this run)':<56} {p['ours_steps_per_s']:8.1f} "
+            f"{'':>8} {p['ours_steps_per_cpu_s']:10.1f}"
+        )
+        for key in ("fetch", "lift"):
+            peer = p["peers"][key]
+            print(
+                f"  {peer['name']:<56} {peer['steps_per_s']:8.1f} {p['vs_' + key]:8.2f} "
+                f"{peer['steps_per_cpu_s']:10.1f} {p['vs_' + key + '_cpu']:8.2f} "
+                f"{p['targets']['vs_' + key]:7.1f}"
+            )
+            for part, ms in peer["parts_ms"].items():
+                print(f"      {part:<54} {ms:8.2f} ms")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--task", default="pick", choices=morphgym.TASKS)
+    parser.add_argument("--image-size", type=int, default=150)
+    parser.add_argument("--steps", type=int, default=600, help="env steps of the breakdown")
+    parser.add_argument("--switches", type=int, default=12, help="design switches of each kind")
+    parser.add_argument("--peer-steps", type=int, default=300)
+    parser.add_argument("--lift-steps", type=int, default=40)
+    parser.add_argument("--no-peers", action="store_true")
+    parser.add_argument("--peers-venv", type=Path, default=Path("/tmp/peers-venv"))
+    parser.add_argument("--json", type=Path, default=ROOT / "results" / "bench_env.json")
+    args = parser.parse_args()
+    t0 = time.perf_counter()
+    result: dict[str, Any] = {
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}, "
+        f"mujoco {mujoco.__version__}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}",
+    }
+    result["step"] = bench_step(args.task, args.steps, args.image_size)
+    result["render_variants_ms"] = bench_render(args.task, args.image_size)
+    if args.switches:
+        result["switch"] = bench_switch(args.task, args.image_size, args.switches)
+    if not args.no_peers:
+        result["peers"] = bench_peers(
+            args.task, args.image_size, args.peer_steps, args.peers_venv, args.lift_steps
+        )
+    result["wall_s"] = time.perf_counter() - t0
+    print_report(result)
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(result, indent=1) + "\n")
+    print(f"\nbench_env: {result['wall_s']:.0f} s; figures in {args.json}")
+
+
+if __name__ == "__main__":
+    main()

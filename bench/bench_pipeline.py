@@ -1,0 +1,366 @@
+"""Collection, evaluation, training and memory: the stages after the env step, as ratios of one run.
+
+- **Collection** (issue 7: ≥ 1.8× on 2 workers). ``morphgym.collect`` of ``--episodes`` successful
+  reach demonstrations on random designs (Algorithm 1: a new design every attempt) at 150², with 1
+  and with 2 workers, successes per minute from its summary (pool start-up included). Run twice:
+  with the env as it is and with the fixes proposed in docs/performance.md (``bench_env.FIXES``; put
+  into every worker process through ``BENCH_FIXES``).
+- **Evaluation** (≥ 0.85×). ``optimize.evaluate`` of a PRISM policy (``mode="onboard"``, 8 envs
+  stepped together, batched inference) against the same envs, seeds and episode lengths stepped
+  alone with random actions: episodes per second. The policy is trained here for a few steps on a
+  few demonstrations (its quality does not matter) unless ``--policy`` names one.
+- **Training** (≥ 0.90). Read from ``bench/results/bench_prism_pipeline.json``, written by
+  ``python bench/bench_prism_pipeline.py --json bench/results/bench_prism_pipeline.json``
+  (``--train`` runs it here first, ~4 min).
+- **Memory**: peak RSS of a collection worker (the 1-worker collection process, and the largest
+  worker of the 2-worker pool) and of a training run at the quick scale of ``magic run`` (64²,
+  batch 64, encoder small, 2 DataLoader workers).
+
+Every measurement runs in a child process of its own, so its peak RSS is its own.
+
+    python bench/bench_pipeline.py [--episodes 32] [--repeats 1] [--eval-episodes 8] [--no-fixed]
+
+Writes ``bench/results/bench_pipeline.json``; docs/performance.md holds the latest table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent
+TARGETS = {"collection_2_over_1": 1.8, "eval_over_env": 0.85, "train_pipeline": 0.90}
+FIXED = "fix 1 + 2 (early-exit reset IK)"
+
+if os.environ.get("BENCH_FIXES"):  # also runs in every spawned worker, which imports this module
+    sys.path.insert(0, str(ROOT))
+    import bench_env
+
+    bench_env.apply_fixes(os.environ["BENCH_FIXES"])
+
+
+def _peak_rss_mib() -> dict[str, float]:
+    """Peak RSS [MiB] of this process and of its largest finished child (Linux: ru_maxrss in KiB)."""
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    return {"self_MiB": round(own, 1), "largest_child_MiB": round(children, 1)}
+
+
+# ------------------------------------------------------------------------- children (one job each)
+def child_collect(out: str, episodes: int, workers: int, image_size: int, task: str) -> dict:
+    from morphgym.collect import CollectConfig, collect
+
+    cfg = CollectConfig(
+        task=task,
+        episodes=episodes,
+        morph="random",
+        workers=workers,
+        out=Path(out),
+        image_size=image_size,
+        unit_size=4,
+    )
+    summary = collect(cfg)
+    from morphgym.dataset import read_shard_attrs, shard_paths
+
+    busy = sum(float(read_shard_attrs(p)["wall_s"]) for p in shard_paths(cfg.out))
+    return {
+        "kept_units_busy_s": busy,
+        "episodes": summary["episodes"],
+        "attempts": summary["attempts"],
+        "wall_s": summary["wall_s"],
+        "steps_per_s": summary["steps_per_s"],
+        "successes_per_min": summary["successes_per_min"],
+        **_peak_rss_mib(),
+    }
+
+
+def child_train(data: str, out: str, steps: int, batch_size: int, workers: int) -> dict:
+    from prism.cli import train_main
+
+    t0 = time.perf_counter()
+    argv = [
+        "--data",
+        data,
+        "--out",
+        out,
+        "--steps",
+        str(steps),
+        "--batch-size",
+        str(batch_size),
+        "--num-workers",
+        str(workers),
+        "--no-progress",
+        "--checkpoint-every",
+        "0",
+    ]
+    status = train_main(argv)
+    if status:
+        raise RuntimeError(f"magic train {' '.join(argv)} exited {status}")
+    records = [json.loads(line) for line in (Path(out) / "metrics.jsonl").read_text().splitlines()]
+    return {"wall_s": time.perf_counter() - t0, "last": records[-1], **_peak_rss_mib()}
+
+
+def child_eval(policy: str, episodes: int, image_size: int, envs: int, threads: int) -> dict:
+    """The evaluator, then the same envs stepped alone with random actions for as many steps.
+
+    ``threads`` > 0 sets torch's intra-op threads first (the proposed fix; 0 keeps the default)."""
+    import numpy as np
+    import torch
+
+    if threads:
+        torch.set_num_threads(threads)
+
+    import morphgym
+    from optimize.evaluate import evaluate
+
+    t0 = time.perf_counter()
+    result = evaluate(
+        policy, None, "reach", episodes, mode="onboard", envs_per_worker=envs, image_size=image_size
+    )
+    eval_s = time.perf_counter() - t0
+    lengths = dict(zip(result.seeds, result.steps))
+    t0 = time.perf_counter()
+    vec = morphgym.make_vec(morphgym.ENV_IDS["reach"], [result.morph] * envs, image_size=image_size)
+    sub = vec.envs
+    queue = list(result.seeds)
+    slots: list[list[int] | None] = [None] * envs  # [seed, steps left]
+    rng = np.random.default_rng(0)
+    for i in range(envs):
+        seed = queue.pop(0)
+        sub[i].reset(seed=seed)
+        slots[i] = [seed, lengths[seed]]
+    low, high = sub[0].action_space.low, sub[0].action_space.high
+    while any(s is not None for s in slots):
+        for i, slot in enumerate(slots):
+            if slot is None:
+                continue
+            sub[i].step(rng.uniform(low, high).astype(np.float32))
+            slot[1] -= 1
+            if slot[1] == 0:
+                if queue:
+                    seed = queue.pop(0)
+                    sub[i].reset(seed=seed)
+                    slots[i] = [seed, lengths[seed]]
+                else:
+                    slots[i] = None
+    vec.close()
+    env_s = time.perf_counter() - t0
+    return {
+        "episodes": len(result.seeds),
+        "env_steps": int(sum(result.steps)),
+        "eval_s": eval_s,
+        "env_alone_s": env_s,
+        "torch_threads": torch.get_num_threads(),
+        "eval_episodes_per_s": len(result.seeds) / eval_s,
+        "env_alone_episodes_per_s": len(result.seeds) / env_s,
+        **_peak_rss_mib(),
+    }
+
+
+CHILDREN = {"collect": child_collect, "train": child_train, "eval": child_eval}
+
+
+def run_child(job: str, fixes: str | None = None, **kwargs: Any) -> dict:
+    """Runs ``job`` in a fresh interpreter (its own peak RSS; fixes only there)."""
+    env = dict(os.environ)
+    env.pop("BENCH_FIXES", None)
+    if fixes:
+        env["BENCH_FIXES"] = fixes
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--child", job, json.dumps(kwargs)]
+    run = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    if run.returncode != 0:
+        raise RuntimeError(f"{job} {kwargs} failed:\n{run.stderr[-3000:]}")
+    return json.loads(run.stdout.strip().splitlines()[-1])
+
+
+# ------------------------------------------------------------------------------------- stages
+def bench_collection(
+    tmp: Path, episodes: int, image_size: int, fixed: bool, repeats: int
+) -> dict[str, Any]:
+    """1 and 2 workers per variant, alternated ``repeats`` times; the best run of each is kept
+    (the least disturbed on a shared machine), all runs are in ``runs``."""
+    variants = {"stock": None, **({"fixed": FIXED} if fixed else {})}
+    runs: dict[str, dict[str, list[dict]]] = {
+        v: {"1_workers": [], "2_workers": []} for v in variants
+    }
+    for repeat in range(repeats):
+        for name, fixes in variants.items():
+            for workers in (1, 2):
+                row = run_child(
+                    "collect",
+                    fixes,
+                    out=str(tmp / f"collect_{name}_{workers}_{repeat}"),
+                    episodes=episodes,
+                    workers=workers,
+                    image_size=image_size,
+                    task="reach",
+                )
+                row["load"] = round(os.getloadavg()[0], 1)
+                runs[name][f"{workers}_workers"].append(row)
+    out: dict[str, Any] = {}
+    for name in variants:
+        best = {k: max(v, key=lambda r: r["successes_per_min"]) for k, v in runs[name].items()}
+        one, two = best["1_workers"], best["2_workers"]
+        out[name] = {
+            **best,
+            "ratio_2_over_1": two["successes_per_min"] / one["successes_per_min"],
+            "runs": runs[name],
+        }
+    if "fixed" in out:
+        out["fixed_over_stock_1_worker"] = (
+            out["fixed"]["1_workers"]["successes_per_min"]
+            / out["stock"]["1_workers"]["successes_per_min"]
+        )
+    out["target"] = TARGETS["collection_2_over_1"]
+    return out
+
+
+def tiny_policy(tmp: Path, image_size: int) -> str:
+    """A PRISM policy trained for a few steps on 4 human-design reach demonstrations."""
+    data, run = tmp / "policy_data", tmp / "policy"
+    run_child("collect", out=str(data), episodes=4, workers=1, image_size=image_size, task="reach")
+    run_child("train", data=str(data), out=str(run), steps=4, batch_size=16, workers=0)
+    return str(run)
+
+
+def bench_memory_training(tmp: Path, steps: int) -> dict:
+    data = tmp / "quick_data"
+    run_child("collect", out=str(data), episodes=8, workers=1, image_size=64, task="reach")
+    row = run_child(
+        "train", data=str(data), out=str(tmp / "quick_run"), steps=steps, batch_size=64, workers=2
+    )
+    return {
+        "scale": "quick: 64², batch 64, encoder small, 2 DataLoader workers",
+        "steps": steps,
+        **row,
+    }
+
+
+def training_figures(run_it: bool) -> dict | None:
+    path = ROOT / "results" / "bench_prism_pipeline.json"
+    if run_it:
+        subprocess.run(
+            [sys.executable, str(ROOT / "bench_prism_pipeline.py"), "--json", str(path)], check=True
+        )
+    if not path.exists():
+        return None
+    figures = json.loads(path.read_text())
+    return {
+        k: figures[k]
+        for k in (
+            "date",
+            "device",
+            "samples_per_s_model_alone",
+            "samples_per_s_full_step",
+            "ratio",
+            "ratio_median_of_pairs",
+        )
+    }
+
+
+# ------------------------------------------------------------------------------------- report
+def print_report(r: dict[str, Any]) -> None:
+    c = r["collection"]
+    print(f"\nCollection: reach, random designs, {r['args']['image_size']}², successes per minute")
+    print(f"  {'variant':<8} {'1 worker':>9} {'2 workers':>10} {'2 / 1':>7} {'target':>7}")
+    for name in ("stock", "fixed"):
+        if name in c:
+            one, two = c[name]["1_workers"], c[name]["2_workers"]
+            print(
+                f"  {name:<8} {one['successes_per_min']:9.1f} {two['successes_per_min']:10.1f} "
+                f"{c[name]['ratio_2_over_1']:7.2f} {c['target']:7.2f}"
+            )
+            for w, row in (("1", one), ("2", two)):
+                busy = row["kept_units_busy_s"] / row["wall_s"]
+                print(
+                    f"           {w} worker(s): {row['wall_s']:.1f} s wall, units busy {busy:.2f}x wall"
+                )
+    if "fixed_over_stock_1_worker" in c:
+        print(f"  fixed / stock, 1 worker: {c['fixed_over_stock_1_worker']:.2f}x")
+    print(f"\nEvaluation: reach, 8 envs stepped together, {r['args']['image_size']}², episodes/s")
+    print(f"  {'variant':<24} {'evaluator':>10} {'envs alone':>11} {'ratio':>7} {'target':>7}")
+    for name, e in r["evaluation"].items():
+        ratio = e["eval_episodes_per_s"] / e["env_alone_episodes_per_s"]
+        e["ratio"] = ratio
+        print(
+            f"  {name:<24} {e['eval_episodes_per_s']:10.3f} {e['env_alone_episodes_per_s']:11.3f} "
+            f"{ratio:7.3f} {TARGETS['eval_over_env']:7.2f}"
+        )
+    t = r.get("training")
+    if t:
+        print(f"\nTraining (bench_prism_pipeline.py, {t['date']}, {t['device']})")
+        print(
+            f"  full step {t['samples_per_s_full_step']} / model alone "
+            f"{t['samples_per_s_model_alone']} samples/s = {t['ratio']} "
+            f"(median of pairs {t['ratio_median_of_pairs']}); target >= {TARGETS['train_pipeline']}"
+        )
+    m = r["memory"]
+    print("\nMemory, peak RSS [MiB]")
+    for label, value in (
+        ("collection, 1 worker (the worker is the process)", c["stock"]["1_workers"]["self_MiB"]),
+        ("collection, 2 workers: largest worker", c["stock"]["2_workers"]["largest_child_MiB"]),
+        ("training at quick scale: trainer process", m["self_MiB"]),
+        ("training at quick scale: largest DataLoader worker", m["largest_child_MiB"]),
+    ):
+        print(f"  {label:<52} {value:8.0f}")
+
+
+def main() -> None:
+    if len(sys.argv) > 2 and sys.argv[1] == "--child":
+        print(json.dumps(CHILDREN[sys.argv[2]](**json.loads(sys.argv[3]))))
+        return
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--episodes", type=int, default=32, help="successes per collection run")
+    parser.add_argument("--repeats", type=int, default=1, help="alternated collection runs")
+    parser.add_argument("--image-size", type=int, default=150)
+    parser.add_argument("--eval-episodes", type=int, default=8)
+    parser.add_argument("--policy", default=None, help="a PRISM run or checkpoint to evaluate")
+    parser.add_argument("--train-steps", type=int, default=30, help="steps of the memory run")
+    parser.add_argument("--no-fixed", action="store_true", help="skip the fixed-env collection")
+    parser.add_argument("--train", action="store_true", help="run bench_prism_pipeline.py first")
+    parser.add_argument("--json", type=Path, default=ROOT / "results" / "bench_pipeline.json")
+    args = parser.parse_args()
+    t0 = time.perf_counter()
+    result: dict[str, Any] = {
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}",
+        "args": {k: str(v) for k, v in vars(args).items()},
+    }
+    with tempfile.TemporaryDirectory(prefix="bench-pipeline-") as tmp:
+        root = Path(tmp)
+        result["collection"] = bench_collection(
+            root, args.episodes, args.image_size, not args.no_fixed, args.repeats
+        )
+        policy = args.policy or tiny_policy(root, args.image_size)
+        result["evaluation"] = {
+            name: run_child(
+                "eval",
+                policy=policy,
+                episodes=args.eval_episodes,
+                image_size=args.image_size,
+                envs=8,
+                threads=threads,
+            )
+            for name, threads in (("stock", 0), ("fixed: 1 torch thread", 1))
+        }
+        result["memory"] = bench_memory_training(root, args.train_steps)
+    result["training"] = training_figures(args.train)
+    result["load_after"] = round(os.getloadavg()[0], 1)
+    result["wall_s"] = time.perf_counter() - t0
+    print_report(result)
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(result, indent=1) + "\n")
+    print(f"\nbench_pipeline: {result['wall_s']:.0f} s; figures in {args.json}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,72 @@
+"""An offscreen camera renderer that keeps its GL context when the model changes.
+
+``mujoco.Renderer`` creates a new GL context per model; on llvmpipe that costs ~150 ms (context set-up
+and shader compilation on the first frame), which dominated a design switch. This renderer creates its
+context once and, on :meth:`set_model`, only rebuilds the ``MjrContext`` and ``MjvScene`` (~6 ms). The
+images are the same as ``mujoco.Renderer``'s (checked by bench/bench_env.py and the tests).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+
+class CameraRenderer:
+    """Renders named cameras of a model at a fixed size; ``set_model`` swaps the model in place.
+
+    Args:
+        model: the first model to render.
+        height: image height [px].
+        width: image width [px].
+    """
+
+    MAX_GEOM = 1000  # the scene has ~50 geoms; mujoco.Renderer's 10000 costs ~15 ms to allocate
+
+    def __init__(self, model: mujoco.MjModel, height: int, width: int) -> None:
+        self._gl = mujoco.GLContext(width, height)
+        self._rect = mujoco.MjrRect(0, 0, width, height)
+        self._pixels = np.empty((height, width, 3), dtype=np.uint8)
+        self._option = mujoco.MjvOption()
+        self._perturb = mujoco.MjvPerturb()
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._context: mujoco.MjrContext | None = None
+        self.set_model(model)
+
+    def set_model(self, model: mujoco.MjModel) -> None:
+        """Renders ``model`` from now on (a new design), keeping the GL context."""
+        self._gl.make_current()
+        if self._context is not None:
+            self._context.free()
+        self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        self._scene = mujoco.MjvScene(model, maxgeom=self.MAX_GEOM)
+        self._model = model
+
+    def update_scene(self, data: mujoco.MjData, camera: str) -> None:
+        """Updates the scene from ``data`` as seen by the named camera."""
+        self._camera.fixedcamid = self._model.camera(camera).id
+        mujoco.mjv_updateScene(
+            self._model,
+            data,
+            self._option,
+            self._perturb,
+            self._camera,
+            mujoco.mjtCatBit.mjCAT_ALL,
+            self._scene,
+        )
+
+    def render(self) -> np.ndarray:
+        """The image (height, width, 3) uint8 of the last ``update_scene``."""
+        self._gl.make_current()
+        mujoco.mjr_render(self._rect, self._scene, self._context)
+        mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
+        return self._pixels[::-1].copy()  # GL rows run bottom-up
+
+    def close(self) -> None:
+        if self._context is not None:
+            self._gl.make_current()
+            self._context.free()
+            self._context = None
+            self._gl.free()
