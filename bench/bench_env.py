@@ -46,6 +46,7 @@ from typing import Any
 
 # isort: off
 import morphgym  # first: it chooses the GL backend before mujoco is imported
+from morphgym.rendering import CameraRenderer
 
 import gymnasium as gym
 import mink
@@ -233,60 +234,8 @@ def _compare_calls(
 
 
 # ------------------------------------------------------------------------------ 2. design switch
-class OnboardRenderer:
-    """The proposed onboard renderer: one GL context for the env's life, model swapped in place.
-
-    Same calls as ``mujoco.Renderer`` (``update_scene(data, camera)``, ``render()``, ``close()``)
-    plus ``set_model``. A new GL context costs ~150 ms on llvmpipe (context set-up and shader
-    compilation on its first frame); a new MjrContext and MjvScene for the same context ~5 ms.
-    """
-
-    MAX_GEOM = 1000  # the scene has ~50 geoms; mujoco.Renderer's 10000 costs ~15 ms to allocate
-
-    def __init__(self, model: mujoco.MjModel, height: int, width: int) -> None:
-        self._gl = mujoco.GLContext(width, height)
-        self._rect = mujoco.MjrRect(0, 0, width, height)
-        self._pixels = np.empty((height, width, 3), dtype=np.uint8)
-        self._option = mujoco.MjvOption()
-        self._perturb = mujoco.MjvPerturb()
-        self._camera = mujoco.MjvCamera()
-        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
-        self._context: mujoco.MjrContext | None = None
-        self.set_model(model)
-
-    def set_model(self, model: mujoco.MjModel) -> None:
-        self._gl.make_current()
-        if self._context is not None:
-            self._context.free()
-        self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
-        self._scene = mujoco.MjvScene(model, maxgeom=self.MAX_GEOM)
-        self._model = model
-
-    def update_scene(self, data: mujoco.MjData, camera: str) -> None:
-        self._camera.fixedcamid = self._model.camera(camera).id
-        mujoco.mjv_updateScene(
-            self._model,
-            data,
-            self._option,
-            self._perturb,
-            self._camera,
-            mujoco.mjtCatBit.mjCAT_ALL,
-            self._scene,
-        )
-
-    def render(self) -> np.ndarray:
-        self._gl.make_current()
-        mujoco.mjr_render(self._rect, self._scene, self._context)
-        mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
-        return self._pixels[::-1].copy()  # GL rows run bottom-up
-
-    def close(self) -> None:
-        if self._context is not None:
-            self._gl.make_current()
-            self._context.free()
-            self._context = None
-            self._gl.free()
+# Fix 1 is now morphgym's own renderer; the variant below re-applies it through the same class.
+OnboardRenderer = CameraRenderer
 
 
 def _load_keeping_gl(self: Any, morph: Morphology) -> None:
