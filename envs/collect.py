@@ -271,7 +271,8 @@ def collect(cfg: CollectConfig) -> dict[str, Any]:
                 yield unit
 
     bar = tqdm(total=cfg.episodes, desc=f"collect {cfg.task}", unit="ep")
-    bar.update(min(prefix_successes(), cfg.episodes))
+    before = min(prefix_successes(), cfg.episodes)  # kept from an earlier run
+    bar.update(before)
     t0, steps = time.perf_counter(), 0
     results = (_ray_results if cfg.backend == "ray" else _process_results)(cfg, needed())
     try:
@@ -293,7 +294,10 @@ def collect(cfg: CollectConfig) -> dict[str, Any]:
     summary.update(
         {"wall_s": wall, "steps_this_run": steps, "steps_per_s": steps / wall if wall else 0.0}
     )
-    summary["successes_per_min"] = summary["episodes"] / (wall / 60) if steps and wall else None
+    summary["episodes_this_run"] = summary["episodes"] - before
+    summary["successes_per_min"] = (
+        summary["episodes_this_run"] / (wall / 60) if steps and wall else None
+    )
     (cfg.out / "summary.json").write_text(json.dumps(summary, indent=2))
     if cfg.video:
         write_videos(cfg.out, cfg.video)
