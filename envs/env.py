@@ -345,11 +345,5 @@ class MorphEnv(gym.Env):
         self._overview.update_scene(self.data, camera="overview")
         return self._overview.render()
 
-    def render_camera(self, camera: str, height: int, width: int) -> np.ndarray:
-        """A one-off image from any camera of the scene (for figures and videos)."""
-        with mujoco.Renderer(self.model, height, width) as renderer:
-            renderer.update_scene(self.data, camera=camera)
-            return renderer.render()
-
     def close(self) -> None:
         self._close_renderers()
