@@ -9,7 +9,7 @@ from morphgym.experts.base import STAY, Expert, Waypoint
 from morphgym.experts.place import cabinet_front
 from morphgym.spatial import QUAT_FORWARD
 
-PUSH_RADIUS = 0.7  # push point along the door, as a fraction of its width from the hinge
+PUSH_RADIUS = 0.85  # push point along the door, as a fraction of its width from the hinge
 PUSH_HEIGHT = C.TABLE_HEIGHT + C.CABINET_SIZE[2] / 2  # [m]
 OVER_HEIGHT = C.TABLE_HEIGHT + C.CABINET_SIZE[2] + 0.09  # passes over the open door [m]
 ARC_STEP = 0.12  # door angle between push waypoints [rad]

@@ -6,10 +6,11 @@ import numpy as np
 
 from morphgym import constants as C
 from morphgym.experts.base import STAY, Expert, Waypoint
-from morphgym.spatial import QUAT_FORWARD
+from morphgym.spatial import QUAT_FORWARD, axis_angle_quat, quat_mul
 
 INSERT_HEIGHT = C.TABLE_HEIGHT + C.CABINET_WALL + C.OBJECT_HALF + 0.02  # grasp point inside [m]
 PRE_INSERT = 0.12  # stand-off in front of the opening [m]
+INSERT_TILT = 0.35  # the gripper points this much below horizontal while placing [rad]
 
 
 def cabinet_front(index: int) -> float:
@@ -20,18 +21,21 @@ def cabinet_front(index: int) -> float:
 class PlaceExpert(Expert):
     """Waypoints through the middle of the opening; dropping the cube on the way is ``grasp_slip``."""
 
+    rotation_speed = 0.08  # turning the held cube gently keeps it in the fingers [rad/step]
+
     def make_plan(self) -> list[Waypoint]:
         env = self.env
         cab = env.task.cabinet
         cx, cy = C.CABINET_CENTERS_XY[cab]
-        q = QUAT_FORWARD
+        # Tilted 20° down: a high shoulder reaches a level gripper only at the wrist's limit.
+        q = quat_mul(axis_angle_quat(np.array([0.0, 1.0, 0.0]), INSERT_TILT), QUAT_FORWARD)
         front = np.array([cabinet_front(cab) - PRE_INSERT, cy, INSERT_HEIGHT])
         inside = np.array([cx + 0.01, cy, INSERT_HEIGHT])
         return [
             # The gripper turns horizontal on the way: turning in place near the body folds long
             # arms into their joint limits.
             Waypoint(
-                front, q, 0.0, speed=0.03, tol=0.015, angle_tol=0.08, timeout=80, name="carry"
+                front, q, 0.0, speed=0.03, tol=0.015, angle_tol=0.08, timeout=110, name="carry"
             ),
             Waypoint(inside, q, 0.0, speed=0.02, tol=0.012, angle_tol=0.08, name="insert"),
             Waypoint(inside, q, 1.0, tol=0.05, angle_tol=0.3, hold=6, timeout=20, name="release"),
