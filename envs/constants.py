@@ -133,6 +133,10 @@ DOOR_MAX_OPENING: Final[float] = 2.2  # [rad]
 DOOR_DAMPING: Final[float] = 0.4  # [N·m·s/rad]
 DOOR_FRICTIONLOSS: Final[float] = 0.15  # keeps an open door where it was left [N·m]
 
+#: Placing: the gripper enters the cabinet pointing this far below horizontal [rad] (a high shoulder
+#: reaches a level gripper in front of the cabinet only at the wrist's limit).
+PLACE_TILT: Final[float] = 0.35
+
 #: The graspable object: a cube [m, kg], placed in this region of the table (centre xy) [m].
 OBJECT_HALF: Final[float] = 0.022
 OBJECT_MASS: Final[float] = 0.1

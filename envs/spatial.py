@@ -5,6 +5,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from morphgym.constants import PLACE_TILT
+
 #: The ee pointing straight down (its approach axis x along world -z), fingers closing along world y.
 QUAT_DOWN = np.array([np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0])
 #: The ee pointing forward along world +x (horizontal), fingers closing along world y.
@@ -70,3 +72,8 @@ def yaw_of_box(quat: np.ndarray) -> float:
     w, x, y, z = quat
     yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return float((yaw + np.pi / 4) % (np.pi / 2) - np.pi / 4)
+
+
+def place_quat() -> np.ndarray:
+    """The ee pointing forward into a cabinet, tilted ``PLACE_TILT`` below horizontal."""
+    return quat_mul(axis_angle_quat(np.array([0.0, 1.0, 0.0]), PLACE_TILT), QUAT_FORWARD)

@@ -6,11 +6,10 @@ import numpy as np
 
 from morphgym import constants as C
 from morphgym.experts.base import STAY, Expert, Waypoint
-from morphgym.spatial import QUAT_FORWARD, axis_angle_quat, quat_mul
+from morphgym.spatial import place_quat
 
 INSERT_HEIGHT = C.TABLE_HEIGHT + C.CABINET_WALL + C.OBJECT_HALF + 0.02  # grasp point inside [m]
 PRE_INSERT = 0.12  # stand-off in front of the opening [m]
-INSERT_TILT = 0.35  # the gripper points this much below horizontal while placing [rad]
 
 
 def cabinet_front(index: int) -> float:
@@ -27,8 +26,7 @@ class PlaceExpert(Expert):
         env = self.env
         cab = env.task.cabinet
         cx, cy = C.CABINET_CENTERS_XY[cab]
-        # Tilted 20° down: a high shoulder reaches a level gripper only at the wrist's limit.
-        q = quat_mul(axis_angle_quat(np.array([0.0, 1.0, 0.0]), INSERT_TILT), QUAT_FORWARD)
+        q = place_quat()
         front = np.array([cabinet_front(cab) - PRE_INSERT, cy, INSERT_HEIGHT])
         inside = np.array([cx + 0.01, cy, INSERT_HEIGHT])
         return [

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 
 from morphgym import constants as C
-from morphgym.spatial import QUAT_FORWARD, down_quat
+from morphgym.spatial import QUAT_FORWARD, down_quat, place_quat
 from morphgym.tasks.base import Task
 
 if TYPE_CHECKING:
@@ -20,7 +20,7 @@ class PlaceTask(Task):
     """Initial state: one cabinet drawn as the goal with its door open (1.4–1.7 rad), the other
     closed; the arm holding the cube above the table, gripper down. Success: the cube inside the goal
     cabinet and no finger touching it (released). ``ee_goal``: the release pose inside the cabinet
-    (gripper horizontal, pointing in)."""
+    (gripper pointing in, tilted ``PLACE_TILT`` down)."""
 
     name = "place"
     index = 2
@@ -41,7 +41,7 @@ class PlaceTask(Task):
     def ee_goal(self, scene: Scene, data: mujoco.MjData) -> np.ndarray:
         center = scene.interior_center(data, self.cabinet)
         floor = C.TABLE_HEIGHT + C.CABINET_WALL
-        return np.concatenate([[center[0], center[1], floor + C.OBJECT_HALF + 0.01], QUAT_FORWARD])
+        return np.concatenate([[center[0], center[1], floor + C.OBJECT_HALF + 0.01], place_quat()])
 
     def condition(self, scene: Scene, data: mujoco.MjData) -> tuple[bool, dict[str, float]]:
         inside = scene.inside_cabinet(data, self.cabinet, scene.object_pose(data)[:3])
