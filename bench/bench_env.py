@@ -11,12 +11,11 @@ shared and noisy; every time is the median over many calls):
    privileged dict) are timed too, so a regression shows where. Blocks of plain and instrumented
    steps alternate; the ratio is the median over steps of (step / unavoidable parts), paired within
    each instrumented step, and the plain steps check that the instrumentation costs nothing.
-2. **Design switch** (≤ 50 ms). ``reset(options={"morph": new})`` for designs never seen (MJCF
-   generation and compilation included) and for designs already compiled (``build_model`` cache
-   hit), each paired with a reset of the same seed that keeps the design. Three variants (``FIXES``,
-   put into the classes by ``apply_fixes``): the env as it is; fix 1 (one GL context for the env's
-   life, a switch rebuilds only the MjrContext and the MjvScene); fixes 1 + 2 (reset-time IK stops
-   once converged). Each variant's observations are compared with the stock env's.
+2. **Design switch** (≤ 50 ms). ``reset(options={"morph": new})`` of the env as it is (one GL
+   context for the env's life, reset-time IK that stops once converged: both in morphgym now) for
+   designs never seen (MJCF generation and compilation included) and for designs already compiled
+   (``build_model`` cache hit), each paired with a reset of the same seed that keeps the design;
+   the parts of ``_load`` are timed and the state of ``build_model``'s caches is reported.
    Also the onboard render with parts of the scene left out (what a cheaper image would save).
 3. **Peers** (≥ 5× Fetch, ≥ 30× robosuite Lift, in steps/s at 150²). ``bench_peers.py`` runs in a
    separate virtual environment (mujoco 3.3.7; created at ``--peers-venv`` if missing: ~2 min and
@@ -49,15 +48,12 @@ import morphgym  # first: it chooses the GL backend before mujoco is imported
 from morphgym.rendering import CameraRenderer
 
 import gymnasium as gym
-import mink
 import mujoco
 import numpy as np
 
 # isort: on
-import morphgym.controller as ctl
 import morphgym.env as env_module
 import morphgym.mjcf as mjcf
-from morphgym import constants as C
 from morphgym.controller import IKController
 from morphgym.mjcf import build_model
 from morphgym.morphology import Morphology
@@ -188,10 +184,6 @@ def bench_step(task: str, steps: int, image_size: int, per_block: int = 20) -> d
                     seed += 1
                     obs, info = env.reset(seed=seed)
                     expert.reset(obs, info)
-    u = env.unwrapped
-    unstable_ms = _compare_calls(
-        lambda: u._unstable(), lambda: _unstable_vectorised(u), repeats=3000
-    )
     env.close()
     unavoidable = sum(median_ms(parts[k]) for k in UNAVOIDABLE)
     return {
@@ -206,109 +198,12 @@ def bench_step(task: str, steps: int, image_size: int, per_block: int = 20) -> d
         "ratio": float(np.median(ratios)),
         "ratio_of_medians": median_ms(plain) / unavoidable,
         "target": TARGETS["step_over_parts"],
-        "fix_stability_check_ms": unstable_ms,
     }
 
 
-def _unstable_vectorised(u: Any) -> bool:
-    """``MorphEnv._unstable`` reading all warning counters as one array (proposed fix)."""
-    counts = u.data.warning.number.copy()
-    grew = bool(np.any(counts > u._warnings))
-    u._warnings = counts
-    return grew or not (np.all(np.isfinite(u.data.qpos)) and np.all(np.isfinite(u.data.qvel)))
-
-
-def _compare_calls(
-    old: Callable[[], Any], new: Callable[[], Any], repeats: int
-) -> dict[str, float]:
-    """Median wall time [ms] of two callables, interleaved."""
-    a, b = [], []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        old()
-        t1 = time.perf_counter()
-        new()
-        b.append(time.perf_counter() - t1)
-        a.append(t1 - t0)
-    return {"before": median_ms(a), "after": median_ms(b)}
-
-
 # ------------------------------------------------------------------------------ 2. design switch
-# Fix 1 is now morphgym's own renderer; the variant below re-applies it through the same class.
-OnboardRenderer = CameraRenderer
-
-
-def _load_keeping_gl(self: Any, morph: Morphology) -> None:
-    """``MorphEnv._load`` with fix 1: the onboard renderer swaps models in place."""
-    self.morph = morph
-    self._morph_obs = morph.to_array().astype(np.float32)
-    # Through env_module, as the stock _load, so that _switch_probe times the same calls.
-    model = env_module.build_model(morph, self.task_name)
-    if model is self.model:
-        return
-    self.model = model
-    self.data = env_module.mujoco.MjData(model)
-    self.scene = env_module.Scene(model)
-    self.controller = env_module.IKController(model, dt=1.0 / C.CONTROL_HZ)
-    if self._overview is not None:
-        self._overview.close()
-        self._overview = None
-    if isinstance(self._onboard, OnboardRenderer):
-        self._onboard.set_model(model)
-    else:
-        if self._onboard is not None:
-            self._onboard.close()
-        self._onboard = OnboardRenderer(model, self.image_size, self.image_size)
-    self._warnings = np.zeros(len(self.data.warning), dtype=np.int64)
-
-
-IK_EXIT_STEP = 1e-3  # [rad] fix 2: reset-time IK stops once no joint moves more than this
-
-
-def _solve_until_still(self: IKController, iterations: int, dt: float) -> None:
-    """``IKController._solve`` with fix 2: a multi-iteration solve (reset-time ``solve_pose``)
-    stops once an iteration moves no joint more than ``IK_EXIT_STEP``; one-iteration solves (the
-    env step) are unchanged."""
-    tasks = [self.ee_task, self.posture_task]
-    for _ in range(iterations):
-        self._set_posture_target()
-        try:
-            vel = mink.solve_ik(
-                self.configuration, tasks, dt, ctl._SOLVER, 1e-3, limits=self.limits
-            )
-        except mink.NoSolutionFound:
-            try:
-                vel = mink.solve_ik(
-                    self.configuration, tasks, dt, ctl._SOLVER, 1e-3, limits=self.limits[:2]
-                )
-            except mink.NoSolutionFound:
-                vel = np.zeros(self.model.nv)
-        self.configuration.integrate_inplace(vel, dt)
-        if iterations > 1 and float(np.max(np.abs(vel))) * dt < IK_EXIT_STEP:
-            return
-
-
-STOCK = {
-    "_load": env_module.MorphEnv._load,
-    "_unstable": env_module.MorphEnv._unstable,
-    "_solve": IKController._solve,
-}
-FIXES = {
-    "stock": {},
-    "fix 1 (keep GL context)": {"_load": _load_keeping_gl},
-    "fix 1 + 2 (early-exit reset IK)": {"_load": _load_keeping_gl, "_solve": _solve_until_still},
-}
-
-
-def apply_fixes(name: str) -> None:
-    """Puts the proposed fixes of variant ``name`` (a key of FIXES) into the classes, or the stock
-    code back for "stock". The stability check is vectorised in every fixed variant."""
-    chosen = {**STOCK, **FIXES[name]}
-    if name != "stock":
-        chosen["_unstable"] = _unstable_vectorised
-    env_module.MorphEnv._load = chosen["_load"]  # type: ignore[method-assign]
-    env_module.MorphEnv._unstable = chosen["_unstable"]  # type: ignore[method-assign]
-    IKController._solve = chosen["_solve"]  # type: ignore[method-assign]
+_LOAD = env_module.MorphEnv._load
+_SET_MODEL = CameraRenderer.set_model
 
 
 def _switch_probe(probe: Probe) -> None:
@@ -320,44 +215,53 @@ def _switch_probe(probe: Probe) -> None:
         **{k: getattr(mujoco, k) for k in dir(mujoco) if not k.startswith("__")}
     )
     env_module.mujoco.MjData = probe.wrap("Scene + IKController + MjData", mujoco.MjData)
-    env_module.mujoco.Renderer = probe.wrap("renderer", mujoco.Renderer)
-    OnboardRenderer.set_model = probe.wrap("renderer", _SET_MODEL)  # type: ignore[method-assign]
-    env_module.MorphEnv._load = probe.wrap("_load (whole switch)", env_module.MorphEnv._load)
+    CameraRenderer.set_model = probe.wrap("renderer", _SET_MODEL)  # type: ignore[method-assign]
+    env_module.MorphEnv._load = probe.wrap("_load (whole switch)", _LOAD)  # type: ignore[method-assign]
 
 
-def _unprobe(load: Callable[..., Any]) -> None:
+def _unprobe() -> None:
     env_module.build_model = build_model
     env_module.Scene = Scene
     env_module.IKController = IKController
     env_module.mujoco = mujoco
-    OnboardRenderer.set_model = _SET_MODEL  # type: ignore[method-assign]
-    env_module.MorphEnv._load = load  # type: ignore[method-assign]
-
-
-_SET_MODEL = OnboardRenderer.set_model
+    CameraRenderer.set_model = _SET_MODEL  # type: ignore[method-assign]
+    env_module.MorphEnv._load = _LOAD  # type: ignore[method-assign]
 
 
 def _timed_reset(env: gym.Env, seed: int, options: dict | None) -> dict[str, float]:
     probe = Probe()
-    load = env_module.MorphEnv._load
     _switch_probe(probe)
     try:
         t0 = time.perf_counter()
         env.reset(seed=seed, options=options)
         total = time.perf_counter() - t0
     finally:
-        _unprobe(load)
+        _unprobe()
     return {"reset total": total, **probe.times}
 
 
-def _switch_times(task: str, image_size: int, switches: int, variant: str) -> dict[str, Any]:
+def _cache_state() -> dict[str, dict[str, int | None]]:
+    """Entries, capacity, hits and misses of ``build_model``'s caches (model and MJCF string)."""
+    out: dict[str, dict[str, int | None]] = {}
+    for name, cache in (("compiled models", mjcf._model), ("MJCF strings", mjcf._xml)):
+        info = cache.cache_info()
+        out[name] = {
+            "entries": info.currsize,
+            "maxsize": info.maxsize,
+            "hits": info.hits,
+            "misses": info.misses,
+        }
+    return out
+
+
+def bench_switch(task: str, image_size: int, switches: int) -> dict[str, Any]:
     """Each switch is paired with a reset of the same seed that keeps the design (same task set-up,
     same reset-time IK), so new - same is what the switch adds."""
-    apply_fixes(variant)
-    mjcf._xml.cache_clear()  # the same designs for every variant, each compiled afresh
+    mjcf._xml.cache_clear()  # every design below is compiled afresh at its first switch
     mjcf._model.cache_clear()
     env = gym.make(morphgym.ENV_IDS[task], image_size=image_size)
     env.reset(seed=0)
+    gl = env.unwrapped._onboard._gl
     rng = np.random.default_rng(100)
     seen = [Morphology.sample(rng) for _ in range(2)]
     for m in seen:  # compiled now: later switches to them hit the cache
@@ -371,9 +275,9 @@ def _switch_times(task: str, image_size: int, switches: int, variant: str) -> di
             rows[kind].append(switched)
             rows["same"].append(same)
             added[kind].append(switched["reset total"] - same["reset total"])
+    gl_kept = env.unwrapped._onboard._gl is gl
     env.close()
-    apply_fixes("stock")
-    out: dict[str, Any] = {}
+    out: dict[str, Any] = {"switches": switches, "target_ms": TARGETS["switch_ms"]}
     for kind, values in rows.items():
         names = sorted({k for r in values for k in r})
         out[kind] = {k: median_ms([r.get(k, 0.0) for r in values]) for k in names}
@@ -381,46 +285,9 @@ def _switch_times(task: str, image_size: int, switches: int, variant: str) -> di
     out["switch_cached_ms"] = median_ms(added["cached"])
     out["reset_same_design_ms"] = out["same"]["reset total"]
     out["reset_new_design_ms"] = out["new"]["reset total"]
+    out["cache"] = _cache_state()
+    out["gl_context_kept"] = gl_kept
     return out
-
-
-def _same_observations(task: str, image_size: int, variant: str) -> dict[str, Any]:
-    """Whether a fixed variant gives the stock env's observations after design switches (images
-    too), and the largest difference of the arm joints right after reset [rad]."""
-    rng = np.random.default_rng(7)
-    designs = [Morphology.sample(rng) for _ in range(2)]
-    apply_fixes("stock")
-    stock = gym.make(morphgym.ENV_IDS[task], image_size=image_size)
-    apply_fixes(variant)
-    fixed = gym.make(morphgym.ENV_IDS[task], image_size=image_size)
-    same, dq = True, 0.0
-    for design in designs:
-        for env, name in ((stock, "stock"), (fixed, variant)):
-            apply_fixes(name)
-            env.reset(seed=3, options={"morph": design})
-        arm = stock.unwrapped.scene.arm_qpos
-        q_stock, q_fixed = stock.unwrapped.data.qpos[arm], fixed.unwrapped.data.qpos[arm]
-        dq = max(dq, float(np.max(np.abs(q_stock - q_fixed))))
-        stock.action_space.seed(3)
-        for _ in range(5):
-            action = stock.action_space.sample()
-            apply_fixes("stock")
-            a = stock.step(action)[0]
-            apply_fixes(variant)
-            b = fixed.step(action)[0]
-        same &= bool(np.array_equal(a["image"], b["image"]))
-        same &= all(np.array_equal(a["privileged"][k], b["privileged"][k]) for k in a["privileged"])
-    for env in (stock, fixed):
-        env.close()
-    apply_fixes("stock")
-    return {"identical": same, "max_arm_dq_after_reset_rad": dq}
-
-
-def bench_switch(task: str, image_size: int, switches: int) -> dict[str, Any]:
-    result: dict[str, Any] = {"switches": switches, "target_ms": TARGETS["switch_ms"]}
-    result["variants"] = {v: _switch_times(task, image_size, switches, v) for v in FIXES}
-    result["same_observations"] = {v: _same_observations(task, image_size, v) for v in FIXES}
-    return result
 
 
 # ------------------------------------------------------------------------------- render variants
@@ -560,34 +427,31 @@ def print_report(result: dict[str, Any]) -> None:
     print("  onboard render with parts of the scene left out (changes the image):")
     for name, ms in result["render_variants_ms"].items():
         print(f"    {name:<42} {ms:7.3f}")
-    f = s["fix_stability_check_ms"]
-    print(f"  proposed: vectorised stability check {f['before']:.3f} -> {f['after']:.3f} ms")
     if "switch" in result:
         w = result["switch"]
-        variants = list(w["variants"])
         print(
             f"\nDesign switch ({s['task']}): reset(options={{'morph': m}}), median of {w['switches']}"
         )
-        print(f"  {'ms':<40}" + "".join(f"{v[:22]:>24}" for v in variants))
+        print(f"  {'ms':<42} {'median':>8}")
         for key, label in (
             ("switch_new_ms", "switch to a new design (adds)"),
             ("switch_cached_ms", "switch to a compiled design (adds)"),
             ("reset_same_design_ms", "reset keeping the design"),
             ("reset_new_design_ms", "reset with a new design (total)"),
         ):
-            print(f"  {label:<40}" + "".join(f"{w['variants'][v][key]:24.1f}" for v in variants))
-        parts = sorted({p for v in variants for p in w["variants"][v]["new"]} - {"reset total"})
-        for part in parts:
-            print(
-                f"    new design: {part:<28}"
-                + "".join(f"{w['variants'][v]['new'].get(part, 0.0):24.1f}" for v in variants)
-            )
+            print(f"  {label:<42} {w[key]:8.1f}")
+        for part in sorted(set(w["new"]) - {"reset total"}):
+            print(f"    new design: {part:<28} {w['new'][part]:8.1f}")
         print(f"  target <= {w['target_ms']} ms")
-        for v, check in w["same_observations"].items():
-            print(
-                f"  {v}: observations identical to stock: {check['identical']}, "
-                f"max arm |dq| after reset {check['max_arm_dq_after_reset_rad']:.4f} rad"
-            )
+        cached = ", ".join(
+            f"{name} {c['entries']}/{c['maxsize']} ({c['hits']} hits, {c['misses']} misses)"
+            for name, c in w["cache"].items()
+        )
+        print(f"  cached by build_model: {cached}")
+        print(
+            f"  onboard GL context kept across all switches: {w['gl_context_kept']}\n"
+            "  rebuilt at each switch: MjData, Scene, IKController, MjrContext + MjvScene"
+        )
     if "peers" in result:
         p = result["peers"]
         print(f"\nPeers, {s['image_size']}² image each step, random actions (median step)")

@@ -2,13 +2,13 @@
 
 - **Collection** (issue 7: ≥ 1.8× on 2 workers). ``morphgym.collect`` of ``--episodes`` successful
   reach demonstrations on random designs (Algorithm 1: a new design every attempt) at 150², with 1
-  and with 2 workers, successes per minute from its summary (pool start-up included). Run twice:
-  with the env as it is and with the fixes proposed in docs/performance.md (``bench_env.FIXES``; put
-  into every worker process through ``BENCH_FIXES``).
+  and with 2 workers, successes per minute from its summary (pool start-up included), of the code
+  as it is (the fixes of docs/performance.md are in the package).
 - **Evaluation** (≥ 0.85×). ``optimize.evaluate`` of a PRISM policy (``mode="onboard"``, 8 envs
-  stepped together, batched inference) against the same envs, seeds and episode lengths stepped
-  alone with random actions: episodes per second. The policy is trained here for a few steps on a
-  few demonstrations (its quality does not matter) unless ``--policy`` names one.
+  stepped together, batched inference, one torch thread as the evaluator sets it) against the
+  same envs, seeds and episode lengths stepped alone with random actions: episodes per second. The
+  policy is trained here for a few steps on a few demonstrations (its quality does not matter)
+  unless ``--policy`` names one.
 - **Training** (≥ 0.90). Read from ``bench/results/bench_prism_pipeline.json``, written by
   ``python bench/bench_prism_pipeline.py --json bench/results/bench_prism_pipeline.json``
   (``--train`` runs it here first, ~4 min).
@@ -18,7 +18,7 @@
 
 Every measurement runs in a child process of its own, so its peak RSS is its own.
 
-    python bench/bench_pipeline.py [--episodes 32] [--repeats 1] [--eval-episodes 8] [--no-fixed]
+    python bench/bench_pipeline.py [--episodes 32] [--repeats 1] [--eval-episodes 8]
 
 Writes ``bench/results/bench_pipeline.json``; docs/performance.md holds the latest table.
 """
@@ -39,13 +39,6 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parent
 TARGETS = {"collection_2_over_1": 1.8, "eval_over_env": 0.85, "train_pipeline": 0.90}
-FIXED = "fix 1 + 2 (early-exit reset IK)"
-
-if os.environ.get("BENCH_FIXES"):  # also runs in every spawned worker, which imports this module
-    sys.path.insert(0, str(ROOT))
-    import bench_env
-
-    bench_env.apply_fixes(os.environ["BENCH_FIXES"])
 
 
 def _peak_rss_mib() -> dict[str, float]:
@@ -109,15 +102,10 @@ def child_train(data: str, out: str, steps: int, batch_size: int, workers: int) 
     return {"wall_s": time.perf_counter() - t0, "last": records[-1], **_peak_rss_mib()}
 
 
-def child_eval(policy: str, episodes: int, image_size: int, envs: int, threads: int) -> dict:
-    """The evaluator, then the same envs stepped alone with random actions for as many steps.
-
-    ``threads`` > 0 sets torch's intra-op threads first (the proposed fix; 0 keeps the default)."""
+def child_eval(policy: str, episodes: int, image_size: int, envs: int) -> dict:
+    """The evaluator, then the same envs stepped alone with random actions for as many steps."""
     import numpy as np
     import torch
-
-    if threads:
-        torch.set_num_threads(threads)
 
     import morphgym
     from optimize.evaluate import evaluate
@@ -128,6 +116,7 @@ def child_eval(policy: str, episodes: int, image_size: int, envs: int, threads: 
     )
     eval_s = time.perf_counter() - t0
     lengths = dict(zip(result.seeds, result.steps))
+    envs = min(envs, len(result.seeds))  # as many envs as the evaluator made
     t0 = time.perf_counter()
     vec = morphgym.make_vec(morphgym.ENV_IDS["reach"], [result.morph] * envs, image_size=image_size)
     sub = vec.envs
@@ -156,6 +145,7 @@ def child_eval(policy: str, episodes: int, image_size: int, envs: int, threads: 
     env_s = time.perf_counter() - t0
     return {
         "episodes": len(result.seeds),
+        "envs": envs,
         "env_steps": int(sum(result.steps)),
         "eval_s": eval_s,
         "env_alone_s": env_s,
@@ -169,59 +159,40 @@ def child_eval(policy: str, episodes: int, image_size: int, envs: int, threads: 
 CHILDREN = {"collect": child_collect, "train": child_train, "eval": child_eval}
 
 
-def run_child(job: str, fixes: str | None = None, **kwargs: Any) -> dict:
-    """Runs ``job`` in a fresh interpreter (its own peak RSS; fixes only there)."""
-    env = dict(os.environ)
-    env.pop("BENCH_FIXES", None)
-    if fixes:
-        env["BENCH_FIXES"] = fixes
+def run_child(job: str, **kwargs: Any) -> dict:
+    """Runs ``job`` in a fresh interpreter (so that its peak RSS is its own)."""
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", job, json.dumps(kwargs)]
-    run = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    run = subprocess.run(cmd, capture_output=True, text=True)
     if run.returncode != 0:
         raise RuntimeError(f"{job} {kwargs} failed:\n{run.stderr[-3000:]}")
     return json.loads(run.stdout.strip().splitlines()[-1])
 
 
 # ------------------------------------------------------------------------------------- stages
-def bench_collection(
-    tmp: Path, episodes: int, image_size: int, fixed: bool, repeats: int
-) -> dict[str, Any]:
-    """1 and 2 workers per variant, alternated ``repeats`` times; the best run of each is kept
-    (the least disturbed on a shared machine), all runs are in ``runs``."""
-    variants = {"stock": None, **({"fixed": FIXED} if fixed else {})}
-    runs: dict[str, dict[str, list[dict]]] = {
-        v: {"1_workers": [], "2_workers": []} for v in variants
-    }
+def bench_collection(tmp: Path, episodes: int, image_size: int, repeats: int) -> dict[str, Any]:
+    """1 and 2 workers, alternated ``repeats`` times; the best run of each is kept (the least
+    disturbed on a shared machine), all runs are in ``runs``."""
+    runs: dict[str, list[dict]] = {"1_workers": [], "2_workers": []}
     for repeat in range(repeats):
-        for name, fixes in variants.items():
-            for workers in (1, 2):
-                row = run_child(
-                    "collect",
-                    fixes,
-                    out=str(tmp / f"collect_{name}_{workers}_{repeat}"),
-                    episodes=episodes,
-                    workers=workers,
-                    image_size=image_size,
-                    task="reach",
-                )
-                row["load"] = round(os.getloadavg()[0], 1)
-                runs[name][f"{workers}_workers"].append(row)
-    out: dict[str, Any] = {}
-    for name in variants:
-        best = {k: max(v, key=lambda r: r["successes_per_min"]) for k, v in runs[name].items()}
-        one, two = best["1_workers"], best["2_workers"]
-        out[name] = {
-            **best,
-            "ratio_2_over_1": two["successes_per_min"] / one["successes_per_min"],
-            "runs": runs[name],
-        }
-    if "fixed" in out:
-        out["fixed_over_stock_1_worker"] = (
-            out["fixed"]["1_workers"]["successes_per_min"]
-            / out["stock"]["1_workers"]["successes_per_min"]
-        )
-    out["target"] = TARGETS["collection_2_over_1"]
-    return out
+        for workers in (1, 2):
+            row = run_child(
+                "collect",
+                out=str(tmp / f"collect_{workers}_{repeat}"),
+                episodes=episodes,
+                workers=workers,
+                image_size=image_size,
+                task="reach",
+            )
+            row["load"] = round(os.getloadavg()[0], 1)
+            runs[f"{workers}_workers"].append(row)
+    best = {k: max(v, key=lambda r: r["successes_per_min"]) for k, v in runs.items()}
+    one, two = best["1_workers"], best["2_workers"]
+    return {
+        **best,
+        "ratio_2_over_1": two["successes_per_min"] / one["successes_per_min"],
+        "runs": runs,
+        "target": TARGETS["collection_2_over_1"],
+    }
 
 
 def tiny_policy(tmp: Path, image_size: int) -> str:
@@ -271,30 +242,25 @@ def training_figures(run_it: bool) -> dict | None:
 def print_report(r: dict[str, Any]) -> None:
     c = r["collection"]
     print(f"\nCollection: reach, random designs, {r['args']['image_size']}², successes per minute")
-    print(f"  {'variant':<8} {'1 worker':>9} {'2 workers':>10} {'2 / 1':>7} {'target':>7}")
-    for name in ("stock", "fixed"):
-        if name in c:
-            one, two = c[name]["1_workers"], c[name]["2_workers"]
-            print(
-                f"  {name:<8} {one['successes_per_min']:9.1f} {two['successes_per_min']:10.1f} "
-                f"{c[name]['ratio_2_over_1']:7.2f} {c['target']:7.2f}"
-            )
-            for w, row in (("1", one), ("2", two)):
-                busy = row["kept_units_busy_s"] / row["wall_s"]
-                print(
-                    f"           {w} worker(s): {row['wall_s']:.1f} s wall, units busy {busy:.2f}x wall"
-                )
-    if "fixed_over_stock_1_worker" in c:
-        print(f"  fixed / stock, 1 worker: {c['fixed_over_stock_1_worker']:.2f}x")
-    print(f"\nEvaluation: reach, 8 envs stepped together, {r['args']['image_size']}², episodes/s")
-    print(f"  {'variant':<24} {'evaluator':>10} {'envs alone':>11} {'ratio':>7} {'target':>7}")
-    for name, e in r["evaluation"].items():
-        ratio = e["eval_episodes_per_s"] / e["env_alone_episodes_per_s"]
-        e["ratio"] = ratio
-        print(
-            f"  {name:<24} {e['eval_episodes_per_s']:10.3f} {e['env_alone_episodes_per_s']:11.3f} "
-            f"{ratio:7.3f} {TARGETS['eval_over_env']:7.2f}"
-        )
+    print(f"  {'1 worker':>9} {'2 workers':>10} {'2 / 1':>7} {'target':>7}")
+    one, two = c["1_workers"], c["2_workers"]
+    print(
+        f"  {one['successes_per_min']:9.1f} {two['successes_per_min']:10.1f} "
+        f"{c['ratio_2_over_1']:7.2f} {c['target']:7.2f}"
+    )
+    for w, row in (("1", one), ("2", two)):
+        busy = row["kept_units_busy_s"] / row["wall_s"]
+        print(f"  {w} worker(s): {row['wall_s']:.1f} s wall, units busy {busy:.2f}x wall")
+    e = r["evaluation"]
+    print(
+        f"\nEvaluation: reach, {e['episodes']} episodes, {e['envs']} envs stepped together, "
+        f"{r['args']['image_size']}², episodes/s"
+    )
+    print(f"  {'evaluator':>10} {'envs alone':>11} {'ratio':>7} {'target':>7}")
+    print(
+        f"  {e['eval_episodes_per_s']:10.3f} {e['env_alone_episodes_per_s']:11.3f} "
+        f"{e['ratio']:7.3f} {TARGETS['eval_over_env']:7.2f}"
+    )
     t = r.get("training")
     if t:
         print(f"\nTraining (bench_prism_pipeline.py, {t['date']}, {t['device']})")
@@ -306,8 +272,8 @@ def print_report(r: dict[str, Any]) -> None:
     m = r["memory"]
     print("\nMemory, peak RSS [MiB]")
     for label, value in (
-        ("collection, 1 worker (the worker is the process)", c["stock"]["1_workers"]["self_MiB"]),
-        ("collection, 2 workers: largest worker", c["stock"]["2_workers"]["largest_child_MiB"]),
+        ("collection, 1 worker (the worker is the process)", c["1_workers"]["self_MiB"]),
+        ("collection, 2 workers: largest worker", c["2_workers"]["largest_child_MiB"]),
         ("training at quick scale: trainer process", m["self_MiB"]),
         ("training at quick scale: largest DataLoader worker", m["largest_child_MiB"]),
     ):
@@ -325,7 +291,6 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=8)
     parser.add_argument("--policy", default=None, help="a PRISM run or checkpoint to evaluate")
     parser.add_argument("--train-steps", type=int, default=30, help="steps of the memory run")
-    parser.add_argument("--no-fixed", action="store_true", help="skip the fixed-env collection")
     parser.add_argument("--train", action="store_true", help="run bench_prism_pipeline.py first")
     parser.add_argument("--json", type=Path, default=ROOT / "results" / "bench_pipeline.json")
     args = parser.parse_args()
@@ -337,21 +302,13 @@ def main() -> None:
     }
     with tempfile.TemporaryDirectory(prefix="bench-pipeline-") as tmp:
         root = Path(tmp)
-        result["collection"] = bench_collection(
-            root, args.episodes, args.image_size, not args.no_fixed, args.repeats
-        )
+        result["collection"] = bench_collection(root, args.episodes, args.image_size, args.repeats)
         policy = args.policy or tiny_policy(root, args.image_size)
-        result["evaluation"] = {
-            name: run_child(
-                "eval",
-                policy=policy,
-                episodes=args.eval_episodes,
-                image_size=args.image_size,
-                envs=8,
-                threads=threads,
-            )
-            for name, threads in (("stock", 0), ("fixed: 1 torch thread", 1))
-        }
+        e = run_child(
+            "eval", policy=policy, episodes=args.eval_episodes, image_size=args.image_size, envs=8
+        )
+        e["ratio"] = e["eval_episodes_per_s"] / e["env_alone_episodes_per_s"]
+        result["evaluation"] = e
         result["memory"] = bench_memory_training(root, args.train_steps)
     result["training"] = training_figures(args.train)
     result["load_after"] = round(os.getloadavg()[0], 1)

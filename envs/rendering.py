@@ -3,7 +3,8 @@
 ``mujoco.Renderer`` creates a new GL context per model; on llvmpipe that costs ~150 ms (context set-up
 and shader compilation on the first frame), which dominated a design switch. This renderer creates its
 context once and, on :meth:`set_model`, only rebuilds the ``MjrContext`` and ``MjvScene`` (~6 ms). The
-images are the same as ``mujoco.Renderer``'s (checked by bench/bench_env.py and the tests).
+images are the same as ``mujoco.Renderer``'s (checked by
+``tests/envs/test_env.py::test_onboard_image_after_a_design_switch``).
 """
 
 from __future__ import annotations
