@@ -68,6 +68,7 @@ class CollectConfig:
     video: Annotated[int, tyro.conf.arg(help="save this many episodes as mp4")] = 0
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "out", Path(self.out))  # a str from Python callers, too
         if self.task not in TASKS:
             raise EnvConfigError(f"unknown task {self.task!r}; valid tasks are {list(TASKS)}")
         for name in ("episodes", "workers", "unit_size", "image_size"):

@@ -22,6 +22,10 @@ Mode = Literal["onboard", "privileged", "expert"]
 Backend = Literal["process", "ray"]
 #: The paper's episodes per design: 500 reach episodes, 200 per manipulation sub-task.
 PAPER_EPISODES = {"reach": 500, "pick": 200, "place": 200, "close": 200}
+#: First episode seed of every search and experiment evaluation. Collection attempt i uses seed i
+#: (from ``--seed``, 0 by default), and a seed fixes the goal, object and door, so a surrogate scored
+#: from seed 0 would replay its own training episodes' tasks; evaluations start here instead.
+HELD_OUT_SEED = 1_000_000
 
 
 class EvaluationError(ValueError):

@@ -35,7 +35,7 @@ from matplotlib.figure import Figure
 import morphgym
 from morphgym import BASE_LENGTHS, DELTA_RANGES, LINKS, Morphology
 from morphgym.constants import OVERVIEW_SIZE
-from optimize.evaluate import wilson_interval
+from optimize.evaluate import HELD_OUT_SEED, wilson_interval
 from optimize.search import TASK_GROUPS, SearchConfig, study_storage, surrogate
 
 if TYPE_CHECKING:
@@ -306,7 +306,7 @@ def replay(
             side = OVERVIEW_SIZE[0]
             onboard = mujoco.Renderer(env.unwrapped.model, side, side)  # type: ignore[attr-defined]
             try:
-                obs, info = env.reset(seed=scfg.seed)
+                obs, info = env.reset(seed=HELD_OUT_SEED + scfg.seed)
                 if policy is None:
                     expert = morphgym.make_expert(env)
                     expert.reset(obs, info)

@@ -45,7 +45,9 @@ class RunConfig:
     ray_address: Annotated[str | None, tyro.conf.arg(help="Ray cluster; default local")] = None
     train_steps: Annotated[int, tyro.conf.arg(help="PRISM optimiser steps")] = 1500
     batch_size: Annotated[int, tyro.conf.arg(help="PRISM batch size")] = 64
-    image_encoder: Annotated[Literal["small", "wide"], tyro.conf.arg(help="encoder R")] = "small"
+    image_encoder: Annotated[
+        Literal["small", "wide", "keypoint"], tyro.conf.arg(help="encoder R")
+    ] = "small"
     device: Annotated[str, tyro.conf.arg(help="training device: auto, cpu, cuda")] = "auto"
     search_task: Annotated[
         Literal["reach", "manipulation", "all"], tyro.conf.arg(help="tasks of the objective")

@@ -25,7 +25,7 @@ import tyro
 from tqdm import tqdm
 
 from morphgym import DELTA_RANGES, LINKS, Morphology
-from optimize.evaluate import evaluate
+from optimize.evaluate import HELD_OUT_SEED, evaluate
 
 TASK_GROUPS: dict[str, tuple[str, ...]] = {
     "reach": ("reach",),
@@ -61,7 +61,10 @@ class SearchConfig:
     ] = None
     study: Annotated[str, tyro.conf.arg(help="study name")] = "magic"
     out: Annotated[Path, tyro.conf.arg(help="output folder")] = Path("runs/search")
-    seed: Annotated[int, tyro.conf.arg(help="sampler seed and first episode seed")] = 0
+    seed: Annotated[
+        int,
+        tyro.conf.arg(help="sampler seed; episodes start at seed + 1e6 (held out from collection)"),
+    ] = 0
     image_size: Annotated[int, tyro.conf.arg(help="onboard image side; match the policy")] = 150
     workers: Annotated[int, tyro.conf.arg(help="evaluator workers per design")] = 1
     backend: Annotated[
@@ -127,7 +130,7 @@ def surrogate(cfg: SearchConfig, morph: Morphology, episodes: int) -> dict[str, 
             morph,
             task,
             episodes=episodes,
-            seed=cfg.seed,
+            seed=HELD_OUT_SEED + cfg.seed,
             mode=cfg.objective,
             workers=cfg.workers,
             image_size=cfg.image_size,

@@ -16,7 +16,7 @@ from typing import Any, Literal, get_args
 from prism.errors import ConfigError
 
 Regime = Literal["prism", "two-stage", "onboard-bc", "privileged-bc"]
-ImageEncoderName = Literal["small", "wide"]
+ImageEncoderName = Literal["small", "wide", "keypoint"]
 AlignLossName = Literal["huber", "mse"]
 StopGradient = Literal["none", "onboard", "privileged"]
 
@@ -40,8 +40,10 @@ class ModelConfig:
     """Sizes of the encoders R, P, M and of the policy head π."""
 
     image_encoder: ImageEncoderName = "small"
-    """CNN of encoder R: `small` (4 conv layers, 16–64 channels; trains on a CPU) or `wide`
-    (5 conv layers, 32–256 channels with GroupNorm; for a GPU)."""
+    """CNN of encoder R: `small` (4 conv layers, 16–64 channels; trains on a CPU), `wide`
+    (5 conv layers, 32–256 channels with GroupNorm; for a GPU) or `keypoint` (3 conv layers of 32
+    channels at half resolution, then a spatial soft-argmax of 32 keypoints: keeps where things are
+    in the image)."""
     embed_dim: int = 64
     """Width of the unit embeddings z_R and z_P."""
     morph_dim: int = 16

@@ -33,6 +33,9 @@ _CNN_LAYERS: dict[str, tuple[list[tuple[int, int, int]], bool]] = {
     "wide": ([(32, 5, 2), (64, 3, 2), (128, 3, 2), (256, 3, 2), (256, 3, 1)], True),
 }
 _POOLED = 4  # the feature map is pooled to 4 × 4 whatever the image size
+# `keypoint`: conv layers that keep a fine feature map, then a spatial soft-argmax per channel.
+_KEYPOINT_LAYERS = [(32, 5, 2), (32, 3, 1), (32, 3, 1)]
+_KEYPOINTS = 32
 
 
 def mlp(sizes: list[int]) -> nn.Sequential:
@@ -45,6 +48,42 @@ def mlp(sizes: list[int]) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+class SpatialSoftArgmax(nn.Module):
+    """Expected image coordinates (x, y ∈ [-1, 1]) of each channel's softmax over the pixels.
+
+    Deep spatial autoencoders (Finn et al. 2016) and visuomotor policies (Levine et al. 2016) use it:
+    it keeps *where* a feature is at sub-pixel precision, which average pooling throws away, and the
+    reach task is exactly "where is my hand against the goal". The temperature is learned.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.log_temperature = nn.Parameter(torch.zeros(()))
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """(B, C, H, W) → (B, 2C): x then y of each channel."""
+        b, c, h, w = features.shape
+        logits = features.reshape(b, c, h * w) / self.log_temperature.exp()
+        weights = torch.softmax(logits, dim=-1).reshape(b, c, h, w)
+        ys = torch.linspace(-1.0, 1.0, h, device=features.device, dtype=weights.dtype)
+        xs = torch.linspace(-1.0, 1.0, w, device=features.device, dtype=weights.dtype)
+        x = (weights.sum(dim=2) * xs).sum(dim=-1)
+        y = (weights.sum(dim=3) * ys).sum(dim=-1)
+        return torch.cat([x, y], dim=-1)
+
+
+def _conv_stack(layers: list[tuple[int, int, int]], norm: bool) -> tuple[list[nn.Module], int]:
+    convs: list[nn.Module] = []
+    channels = 3
+    for out, kernel, stride in layers:
+        convs.append(nn.Conv2d(channels, out, kernel, stride, padding=kernel // 2))
+        if norm:
+            convs.append(nn.GroupNorm(8, out))
+        convs.append(nn.ReLU())
+        channels = out
+    return convs, channels
+
+
 class ImageEncoder(nn.Module):
     """Encoder R: CNN over the onboard image, joined with the goal pose and the task one-hot.
 
@@ -54,18 +93,17 @@ class ImageEncoder(nn.Module):
 
     def __init__(self, cnn: ImageEncoderName, hidden: int, embed: int) -> None:
         super().__init__()
-        layers, norm = _CNN_LAYERS[cnn]
-        convs: list[nn.Module] = []
-        channels = 3
-        for out, kernel, stride in layers:
-            convs.append(nn.Conv2d(channels, out, kernel, stride, padding=kernel // 2))
-            if norm:
-                convs.append(nn.GroupNorm(8, out))
-            convs.append(nn.ReLU())
-            channels = out
-        convs += [nn.AdaptiveAvgPool2d(_POOLED), nn.Flatten()]
+        if cnn == "keypoint":
+            convs, channels = _conv_stack(_KEYPOINT_LAYERS, norm=False)
+            convs += [nn.Conv2d(channels, _KEYPOINTS, 1), SpatialSoftArgmax()]
+            width = 2 * _KEYPOINTS
+        else:
+            layers, norm = _CNN_LAYERS[cnn]
+            convs, channels = _conv_stack(layers, norm)
+            convs += [nn.AdaptiveAvgPool2d(_POOLED), nn.Flatten()]
+            width = channels * _POOLED**2
         self.cnn = nn.Sequential(*convs)
-        self.image_fc = nn.Sequential(nn.Linear(channels * _POOLED**2, hidden), nn.ReLU())
+        self.image_fc = nn.Sequential(nn.Linear(width, hidden), nn.ReLU())
         self.fuse = mlp([hidden + GOAL_DIM + TASK_DIM, hidden, embed])
 
     def forward(self, image: torch.Tensor, goal: torch.Tensor, task: torch.Tensor) -> torch.Tensor:

@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -103,6 +104,11 @@ def test_bad_morph_spec():
         CollectConfig(morph="tall")
     with pytest.raises(ValueError, match="bicep delta"):
         CollectConfig(morph='{"bicep": 2.0}')
+
+
+def test_out_given_as_str_is_a_path():
+    """Python callers may pass the dataset folder as a str."""
+    assert CollectConfig(out="runs/x").out == Path("runs/x")
 
 
 @pytest.mark.slow

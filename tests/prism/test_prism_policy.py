@@ -125,3 +125,19 @@ def test_wide_encoder_gives_unit_embeddings(dataset_dir: Path) -> None:
     torch.testing.assert_close(model.encode_onboard(inputs).norm(dim=-1), torch.ones(2))
     widths = [m.out_channels for m in model.onboard_encoder.modules() if isinstance(m, nn.Conv2d)]
     assert widths == [32, 64, 128, 256, 256]
+
+
+def test_keypoint_encoder_finds_where_a_feature_is(dataset_dir: Path) -> None:
+    """The spatial soft-argmax returns a sharp feature's image coordinates in [-1, 1], and the
+    `keypoint` encoder R built on it gives unit embeddings."""
+    from prism.model import SpatialSoftArgmax
+
+    features = torch.zeros(1, 2, 5, 9)
+    features[0, 0, 4, 0] = 50.0  # bottom-left
+    features[0, 1, 2, 6] = 50.0  # middle row, column 6 of 0..8
+    xy = SpatialSoftArgmax()(features)
+    torch.testing.assert_close(xy, torch.tensor([[-1.0, 0.5, 1.0, 0.0]]), atol=1e-4, rtol=0)
+    dataset = PrismDataset(dataset_dir)
+    model = MagicModel(ModelConfig(image_encoder="keypoint"), dataset.statistics())
+    inputs = model.prepare({k: torch.as_tensor(v) for k, v in dataset[[0, 1]].items()})
+    torch.testing.assert_close(model.encode_onboard(inputs).norm(dim=-1), torch.ones(2))

@@ -1,0 +1,82 @@
+"""Experiment B — optimised vs human design: targeted policies trained from scratch with more and more data.
+
+For the human design and the best design of the π_R search, π^T (PRISM on that design's
+demonstrations alone) is trained on each of the scale's data sizes and scored on held-out episodes.
+The paper: +18.95 % success at equal data, and 25× less data for equal success, for the optimised
+design.
+
+    python examples/exp_b_data_efficiency.py --scale small    # docs/results/b_data_efficiency.*
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from morphgym import Morphology
+from optimize import experiments as X
+
+NAME = "b_data_efficiency"
+
+
+def main() -> None:
+    scale = X.parse_args(__doc__)
+
+    base = X.base_run(scale)
+    designs = {
+        "human": Morphology.human(),
+        "best": X.best_design(json.loads((base / "search" / "best.json").read_text())),
+    }
+    sizes = list(scale.data_sizes)
+    rows, curves = [], {}
+    for name, design in designs.items():
+        curves[name] = []
+        for n in sizes:
+            result = X.success(scale, X.targeted_policy(scale, name, design, n), design)
+            curves[name].append(result)
+            rows.append(
+                {
+                    "design": name,
+                    "demonstrations": n,
+                    "π^T success": result["success"],
+                    "95 % CI": result["ci95"],
+                    "deltas [cm]": X.fmt_design(design),
+                }
+            )
+    human = [r["success"] for r in curves["human"]]
+    best = [r["success"] for r in curves["best"]]
+    gain = float(np.mean(np.subtract(best, human)))
+    needed = X.data_for(sizes, best, human[-1])
+    ratio = sizes[-1] / needed if needed else None
+    X.write_result(
+        NAME,
+        scale,
+        rows,
+        ["design", "deltas [cm]", "demonstrations", "π^T success", "95 % CI"],
+        mean_gain_at_equal_data=gain,
+        best_design_data_for_human_max=needed,
+        data_ratio=ratio,
+        morph={k: d.to_dict() for k, d in designs.items()},
+    )
+    print(f"mean gain at equal data: {gain:+.3f}; data ratio for the human's best success: {ratio}")
+
+    fig = Figure(figsize=(5.5, 3.8))
+    ax = fig.add_subplot()
+    for name, curve in curves.items():
+        rate = np.array([r["success"] for r in curve])
+        ci = np.array([r["ci95"] for r in curve])
+        ax.plot(sizes, rate, "o-", label=f"{name} design")
+        ax.fill_between(sizes, ci[:, 0], ci[:, 1], alpha=0.2)
+    ax.set_xscale("log")
+    ax.set_xlabel("demonstrations on the design (log)")
+    ax.set_ylabel(f"π^T reach success ({scale.eval_episodes} episodes)")
+    ax.set_ylim(0, 1.05)
+    ax.set_title(f"B. data efficiency, scale {scale.name!r}: mean gain {gain:+.1%}")
+    ax.legend()
+    X.save_figure(fig, NAME)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,88 @@
+"""Experiment D — multi-task regularisation: the design optimised on reach alone against the one
+optimised on the three manipulation tasks (pick, place, close).
+
+One PRISM policy is trained on all four tasks' demonstrations across random designs; its π_R scores
+designs in two searches, one on reach and one on the mean of pick, place and close. The figure draws
+both designs' link lengths beside the human design's, and each design's π_R success per task. The
+paper: the reach-only design over-fits to reaching (long, thin links), the manipulation one is more
+balanced.
+
+    python examples/exp_d_multitask.py --scale small    # docs/results/d_multitask.*
+"""
+
+from __future__ import annotations
+
+from matplotlib.figure import Figure
+
+from morphgym import LINKS, TASKS, Morphology
+from optimize import experiments as X
+
+NAME = "d_multitask"
+
+
+def main() -> None:
+    scale = X.parse_args(__doc__)
+
+    from optimize.run import run
+
+    cfg = X._run_config(
+        scale,
+        scale.root / "multitask",
+        TASKS,
+        episodes=scale.multitask_episodes,
+        train_steps=scale.multitask_steps,
+    )
+    run(cfg, stages=("collect", "train"))
+    policy = cfg.out / "policy"
+    searches = {
+        group: X.search_designs(
+            scale,
+            policy,
+            cfg.out / f"search_{group}",
+            group,
+            "onboard",
+            scale.multitask_budget,
+            scale.multitask_search_episodes,
+        )
+        for group in ("reach", "manipulation")
+    }
+    designs = {
+        "human": Morphology.human(),
+        "reach-optimised": X.best_design(searches["reach"]),
+        "manipulation-optimised": X.best_design(searches["manipulation"]),
+    }
+    rows = []
+    for name, design in designs.items():
+        row = {"design": name, "deltas [cm]": X.fmt_design(design)}
+        row |= {
+            f"{link} [cm]": round(v, 1) for link, v in zip(LINKS, X.lengths_cm(design), strict=True)
+        }
+        for task in TASKS:
+            row[task] = X.success(scale, policy, design, task=task)["success"]
+        row["manipulation mean"] = sum(row[t] for t in TASKS[1:]) / 3
+        row["morph"] = design.to_dict()
+        rows.append(row)
+    X.write_result(
+        NAME,
+        scale,
+        rows,
+        ["design", *(f"{link} [cm]" for link in LINKS), *TASKS, "manipulation mean"],
+    )
+
+    fig = Figure(figsize=(11, 3.8))
+    left, right = fig.subplots(1, 2, gridspec_kw={"width_ratios": [7, 4]})
+    X.grouped_bars(
+        left, list(LINKS), {r["design"]: X.lengths_cm(designs[r["design"]]) for r in rows}
+    )
+    left.set_ylabel("link length [cm]")
+    left.set_title("link lengths")
+    X.grouped_bars(right, list(TASKS), {r["design"]: [r[t] for t in TASKS] for r in rows})
+    right.set_ylabel(f"π_R success ({scale.eval_episodes} episodes)")
+    right.set_ylim(0, 1.05)
+    right.set_title("success per task")
+    fig.suptitle(f"D. reach-only vs manipulation-optimised design, scale {scale.name!r}")
+    X.save_figure(fig, NAME)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,384 @@
+"""The paper's experiments A–D, as functions the scripts under ``examples/`` call.
+
+Each experiment works in ``runs/experiments/<scale>/`` and shares what it can with the others: the
+*base* run (cross-design reach demonstrations → PRISM → search with π_R, i.e. ``magic run``), the
+searches, and the *targeted* policies π^T (PRISM trained on one design's demonstrations only). Every
+step skips work already on disk, so a rerun after a kill resumes and a second experiment reuses the
+first one's runs. Results go to ``docs/results/`` as ``<name>.json``, ``<name>.md`` and ``<name>.png``.
+
+Every evaluation here runs on *held-out* episode seeds (from :data:`HELD_OUT_SEED`), so no policy is
+scored on the initial states of its own demonstrations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from morphgym import LINKS, Morphology
+from optimize.evaluate import HELD_OUT_SEED, evaluate
+
+
+@dataclasses.dataclass(frozen=True)
+class Scale:
+    """The numbers of one scale of the experiments (everything else is the same code)."""
+
+    name: str
+    image_size: int
+    encoder: str
+    workers: int  # collection workers, evaluation workers and designs searched at once
+    # the base run: cross-design reach demonstrations, PRISM, search with π_R on reach
+    base_episodes: int
+    base_steps: int
+    batch_size: int
+    budget: int
+    search_episodes: int
+    top_k: int
+    # final evaluations (π_R against π^T, designs against each other)
+    eval_episodes: int
+    # targeted policies π^T: demonstrations on one design only
+    data_sizes: tuple[int, ...]  # experiment B; A uses the largest
+    target_steps: int
+    extra_designs: (
+        int  # experiment A: random designs beside human and best, for the rank correlation
+    )
+    # experiment D: one policy on all four tasks, searched on reach and on the manipulation tasks
+    multitask_episodes: int  # per task
+    multitask_steps: int
+    multitask_budget: int
+    multitask_search_episodes: int
+
+    @property
+    def root(self) -> Path:
+        return RUNS / self.name
+
+
+SCALES: dict[str, Scale] = {
+    # Seconds: for the tests and a first look; the numbers mean nothing.
+    "tiny": Scale(
+        name="tiny",
+        image_size=32,
+        encoder="small",
+        workers=2,
+        base_episodes=16,
+        base_steps=30,
+        batch_size=16,
+        budget=3,
+        search_episodes=2,
+        top_k=1,
+        eval_episodes=4,
+        data_sizes=(4, 8),
+        target_steps=20,
+        extra_designs=1,
+        multitask_episodes=3,
+        multitask_steps=20,
+        multitask_budget=2,
+        multitask_search_episodes=1,
+    ),
+    # What runs on a 2-core CPU in about an hour per experiment (docs/results.md).
+    "small": Scale(
+        name="small",
+        image_size=64,
+        encoder="small",
+        workers=2,
+        base_episodes=2000,
+        base_steps=6000,
+        batch_size=64,
+        budget=24,
+        search_episodes=24,
+        top_k=3,
+        eval_episodes=100,
+        data_sizes=(50, 100, 200, 400, 800),
+        target_steps=3000,
+        extra_designs=3,
+        multitask_episodes=400,
+        multitask_steps=6000,
+        multitask_budget=16,
+        multitask_search_episodes=12,
+    ),
+    # The paper: 500k trajectories, 150² images, 1000 designs, 50 at once, 500 / 200 episodes.
+    "paper": Scale(
+        name="paper",
+        image_size=150,
+        encoder="wide",
+        workers=50,
+        base_episodes=125_000,
+        base_steps=500_000,
+        batch_size=256,
+        budget=1000,
+        search_episodes=500,
+        top_k=10,
+        eval_episodes=500,
+        data_sizes=(250, 500, 1000, 2500, 5000, 10_000, 25_000),
+        target_steps=200_000,
+        extra_designs=8,
+        multitask_episodes=125_000,
+        multitask_steps=500_000,
+        multitask_budget=1000,
+        multitask_search_episodes=200,
+    ),
+}
+
+RUNS = Path("runs/experiments")  # run folders: <RUNS>/<scale>/...
+RESULTS = Path("docs/results")  # tables and figures
+
+
+def parse_args(doc: str | None) -> Scale:
+    """The experiment scripts' command line: ``--scale``, ``--runs``, ``--results``."""
+    global RUNS, RESULTS
+    parser = argparse.ArgumentParser(
+        description=(doc or "").split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter
+    )
+    parser.add_argument("--scale", default="small", choices=sorted(SCALES), help="default: small")
+    parser.add_argument("--runs", type=Path, default=RUNS, help=f"run folders (default: {RUNS})")
+    parser.add_argument(
+        "--results", type=Path, default=RESULTS, help=f"tables and figures (default: {RESULTS})"
+    )
+    args = parser.parse_args()
+    RUNS, RESULTS = args.runs, args.results
+    return SCALES[args.scale]
+
+
+# ----------------------------------------------------------------------------------- the stages
+def base_run(scale: Scale) -> Path:
+    """``magic run`` at this scale (reach): the cross-design policy and the π_R search."""
+    from optimize.run import run
+
+    cfg = _run_config(
+        scale,
+        scale.root / "base",
+        ("reach",),
+        search_task="reach",
+        budget=scale.budget,
+        search_episodes=scale.search_episodes,
+        top_k=scale.top_k,
+        top_k_episodes=scale.eval_episodes,
+    )
+    run(cfg, stages=("collect", "train", "search"))
+    return cfg.out
+
+
+def _run_config(scale: Scale, out: Path, tasks: tuple[str, ...], **fields: Any) -> Any:
+    from optimize.run import RunConfig
+
+    return RunConfig(
+        out=out,
+        tasks=tasks,
+        episodes=fields.pop("episodes", scale.base_episodes),
+        image_size=scale.image_size,
+        workers=scale.workers,
+        train_steps=fields.pop("train_steps", scale.base_steps),
+        batch_size=scale.batch_size,
+        image_encoder=scale.encoder,  # type: ignore[arg-type]
+        parallel=scale.workers,
+        **fields,
+    )
+
+
+def search_designs(
+    scale: Scale, policy: Path, out: Path, task: str, objective: str, budget: int, episodes: int
+) -> dict[str, Any]:
+    """A search with ``policy`` (resumed if ``out`` holds one); returns its ``best.json``."""
+    from optimize.search import SearchConfig, search
+
+    best = out / "best.json"
+    if best.exists() and json.loads(best.read_text())["complete"] >= budget:
+        print(f"experiments: search in {out} already done, skipping")
+        return json.loads(best.read_text())
+    return search(
+        SearchConfig(
+            policy=policy,
+            task=task,  # type: ignore[arg-type]
+            objective=objective,  # type: ignore[arg-type]
+            budget=budget,
+            parallel=scale.workers,
+            episodes=episodes,
+            top_k=scale.top_k,
+            top_k_episodes=scale.eval_episodes,
+            out=out,
+            image_size=scale.image_size,
+        )
+    )
+
+
+def best_design(best: dict[str, Any]) -> Morphology:
+    """The design a search names: the first of its re-evaluated top k."""
+    return Morphology.from_any(best["top_k"][0]["morph"])
+
+
+def targeted_policy(scale: Scale, name: str, design: Morphology, episodes: int) -> Path:
+    """π^T: PRISM trained on ``episodes`` reach demonstrations of ``design`` alone."""
+    from optimize.run import _Timer, collect_stage, train_stage
+
+    cfg = _run_config(
+        scale,
+        scale.root / "targeted" / name / f"n{episodes}",
+        ("reach",),
+        episodes=episodes,
+        train_steps=scale.target_steps,
+        morph=json.dumps(design.to_dict()),
+    )
+    timer = _Timer({})
+    folders = collect_stage(cfg, timer)
+    return train_stage(cfg, folders, timer)
+
+
+def success(
+    scale: Scale,
+    policy: Path | None,
+    design: Morphology,
+    task: str = "reach",
+    mode: str = "onboard",
+) -> dict[str, Any]:
+    """Success of ``policy`` on ``design`` over the scale's held-out evaluation episodes."""
+    result = evaluate(
+        None if policy is None else str(policy),
+        design,
+        task,
+        episodes=scale.eval_episodes,
+        seed=HELD_OUT_SEED,
+        mode=mode,  # type: ignore[arg-type]
+        workers=scale.workers,
+        image_size=scale.image_size,
+    )
+    lo, hi = result.interval
+    return {"success": result.success_rate, "ci95": [lo, hi], "episodes": result.episodes}
+
+
+def random_designs(count: int, seed: int = 12345) -> list[Morphology]:
+    """``count`` designs drawn uniformly from the delta ranges (Algorithm 1's distribution)."""
+    rng = np.random.default_rng(seed)
+    return [Morphology.sample(rng) for _ in range(count)]
+
+
+# ----------------------------------------------------------------------------------- statistics
+def spearman(x: Sequence[float], y: Sequence[float]) -> float:
+    """Spearman's rank correlation (ties get their average rank); nan when a side is constant."""
+
+    def ranks(values: Sequence[float]) -> np.ndarray:
+        v = np.asarray(values, dtype=float)
+        order = np.argsort(v, kind="stable")
+        r = np.empty(len(v))
+        r[order] = np.arange(len(v), dtype=float)
+        for value in np.unique(v):  # average the ranks of ties
+            tied = v == value
+            r[tied] = r[tied].mean()
+        return r
+
+    if len(x) != len(y) or len(x) < 2:
+        raise ValueError(
+            f"spearman needs two sequences of the same length >= 2, got {len(x)}, {len(y)}"
+        )
+    rx, ry = ranks(x), ranks(y)
+    if rx.std() == 0 or ry.std() == 0:
+        return float("nan")
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
+def data_for(sizes: Sequence[int], rates: Sequence[float], target: float) -> float | None:
+    """Demonstrations at which the curve ``rates`` over ``sizes`` first reaches ``target``,
+    interpolated linearly in log(size); None when it never does."""
+    for i, rate in enumerate(rates):
+        if rate >= target:
+            if i == 0:
+                return float(sizes[0])
+            lo, hi = rates[i - 1], rate
+            t = (target - lo) / (hi - lo) if hi > lo else 1.0
+            log_n = np.log(sizes[i - 1]) + t * (np.log(sizes[i]) - np.log(sizes[i - 1]))
+            return float(np.exp(log_n))
+    return None
+
+
+# ----------------------------------------------------------------------------------- outputs
+def write_result(
+    name: str, scale: Scale, table: Iterable[dict[str, Any]], columns: Sequence[str], **extra: Any
+) -> Path:
+    """Writes ``docs/results/<name>.json`` and ``<name>.md`` (a table) and returns the md path."""
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    rows = list(table)
+    payload = {
+        "experiment": name,
+        "scale": dataclasses.asdict(scale),
+        "written": time.strftime("%Y-%m-%d %H:%M"),
+        "rows": rows,
+        **extra,
+    }
+    (RESULTS / f"{name}.json").write_text(json.dumps(payload, indent=1, default=_jsonable))
+    lines = [
+        f"| {' | '.join(columns)} |",
+        f"|{'|'.join('---' for _ in columns)}|",
+        *(f"| {' | '.join(_cell(row.get(c)) for c in columns)} |" for row in rows),
+    ]
+    md = RESULTS / f"{name}.md"
+    md.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return md
+
+
+def _cell(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.3f}"
+    if (
+        isinstance(value, list | tuple)
+        and len(value) == 2
+        and all(isinstance(v, float) for v in value)
+    ):
+        return f"{value[0]:.2f}–{value[1]:.2f}"
+    return "" if value is None else str(value)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def fmt_design(design: Morphology) -> str:
+    """Link deltas in cm, the non-zero ones only (``human`` when none)."""
+    parts = [f"{k} {v * 100:+.1f}" for k, v in design.to_dict().items() if abs(v) > 5e-4]
+    return ", ".join(parts) if parts else "human"
+
+
+def lengths_cm(design: Morphology) -> list[float]:
+    """Link lengths [cm] in ``LINKS`` order."""
+    lengths = design.lengths()
+    return [lengths[k] * 100 for k in LINKS]
+
+
+def save_figure(fig: Any, name: str) -> Path:
+    """Saves a matplotlib ``Figure`` as ``docs/results/<name>.png``."""
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / f"{name}.png"
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    print(f"experiments: wrote {path}")
+    return path
+
+
+def grouped_bars(
+    ax: Any,
+    groups: Sequence[str],
+    series: dict[str, Sequence[float]],
+    errors: dict[str, Sequence[tuple[float, float]]] | None = None,
+) -> None:
+    """Bars per group, one colour per series; ``errors`` are (low, high) intervals per bar."""
+    width = 0.8 / len(series)
+    x = np.arange(len(groups))
+    for i, (label, values) in enumerate(series.items()):
+        pos = x - 0.4 + width * (i + 0.5)
+        yerr = None
+        if errors and label in errors:
+            lo_hi = np.asarray(errors[label], dtype=float)
+            v = np.asarray(values, dtype=float)
+            yerr = np.vstack([v - lo_hi[:, 0], lo_hi[:, 1] - v]).clip(min=0)
+        ax.bar(pos, values, width, label=label, yerr=yerr, capsize=3)
+    ax.set_xticks(x, groups)
+    ax.legend()

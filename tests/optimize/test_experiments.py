@@ -1,0 +1,78 @@
+"""The experiment machinery of ``optimize.experiments`` and the four scripts under ``examples/``."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from optimize import experiments as X
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_spearman_is_rank_based():
+    """Monotone maps keep ρ = ±1; ties take their average rank; a constant side gives nan."""
+    assert X.spearman([1, 2, 3, 4], [10, 20, 30, 1000]) == pytest.approx(1.0)
+    assert X.spearman([1, 2, 3, 4], [0.9, 0.5, 0.2, 0.1]) == pytest.approx(-1.0)
+    # Ties: x ranks (0, 1, 2.5, 2.5), y ranks (0, 1, 2, 3): Pearson of the ranks.
+    assert X.spearman([0.1, 0.2, 0.5, 0.5], [1, 2, 3, 4]) == pytest.approx(0.9486832980505138)
+    assert math.isnan(X.spearman([0.0, 0.0, 0.0], [1, 2, 3]))
+    with pytest.raises(ValueError, match="same length >= 2, got 2, 3"):
+        X.spearman([1, 2], [1, 2, 3])
+
+
+def test_data_for_interpolates_in_log_size():
+    """The data a curve needs for a success rate, between two measured sizes in log space."""
+    sizes, rates = [10, 100, 1000], [0.1, 0.3, 0.7]
+    assert X.data_for(sizes, rates, 0.05) == 10.0
+    assert X.data_for(sizes, rates, 0.3) == pytest.approx(100.0)
+    assert X.data_for(sizes, rates, 0.5) == pytest.approx(math.sqrt(100 * 1000))
+    assert X.data_for(sizes, rates, 0.9) is None
+
+
+def test_every_scale_is_consistent():
+    """The data sizes grow, the targeted policies' largest size is a real collection, and the
+    paper scale carries the paper's numbers."""
+    for scale in X.SCALES.values():
+        assert list(scale.data_sizes) == sorted(set(scale.data_sizes)), scale.name
+        assert scale.top_k <= scale.budget
+    paper = X.SCALES["paper"]
+    assert (paper.image_size, paper.budget, paper.search_episodes) == (150, 1000, 500)
+
+
+@pytest.mark.slow
+def test_experiment_scripts_write_their_results(tmp_path):
+    """Each example script at the tiny scale writes its table, numbers and figure, and a second
+    experiment reuses the first one's base run instead of redoing it."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    args = ["--scale", "tiny", "--runs", str(tmp_path / "runs"), "--results", str(tmp_path / "out")]
+    logs = {}
+    for name in ("c_privileged_objective", "a_surrogate_fidelity"):
+        script = next((ROOT / "examples").glob(f"exp_{name}.py"))
+        proc = subprocess.run(
+            [sys.executable, str(script), *args],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=900,
+        )
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        logs[name] = proc.stdout
+        result = json.loads((tmp_path / "out" / f"{name}.json").read_text())
+        assert result["scale"]["name"] == "tiny"
+        assert (tmp_path / "out" / f"{name}.png").stat().st_size > 10_000
+        assert (tmp_path / "out" / f"{name}.md").read_text().startswith("| design |")
+        for row in result["rows"]:
+            rates = [v for k, v in row.items() if k.startswith("π") and isinstance(v, float)]
+            assert rates and all(0.0 <= v <= 1.0 for v in rates), row
+    c = json.loads((tmp_path / "out" / "c_privileged_objective.json").read_text())
+    assert [r["design"] for r in c["rows"]] == ["π_R-optimised", "π_P-optimised", "human"]
+    a = json.loads((tmp_path / "out" / "a_surrogate_fidelity.json").read_text())
+    assert [r["design"] for r in a["rows"]] == ["human", "best", "random 0"]
+    # the second script found the base run of the first one on disk
+    assert "already in" in logs["a_surrogate_fidelity"]
+    assert "skipping" in logs["a_surrogate_fidelity"]
