@@ -25,12 +25,14 @@ def main() -> None:
 
     base = X.base_run(scale)
     best = X.best_design(json.loads((base / "search" / "best.json").read_text()))
+    if X.design_key(best) == "human":
+        print("experiments: the π_R search named the human design itself (a flat surrogate)")
     designs = {"human": Morphology.human(), "best": best}
     designs |= {f"random {i}": d for i, d in enumerate(X.random_designs(scale.extra_designs))}
     n = max(scale.data_sizes)
     rows = []
     for name, design in designs.items():
-        targeted = X.targeted_policy(scale, name.replace(" ", "_"), design, n)
+        targeted = X.targeted_policy(scale, design, n)
         surrogate = X.success(scale, base / "policy", design)
         target = X.success(scale, targeted, design)
         rows.append(

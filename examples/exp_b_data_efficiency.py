@@ -29,12 +29,14 @@ def main() -> None:
         "human": Morphology.human(),
         "best": X.best_design(json.loads((base / "search" / "best.json").read_text())),
     }
+    if X.design_key(designs["best"]) == "human":
+        print("experiments: the π_R search named the human design itself; both curves are one")
     sizes = list(scale.data_sizes)
     rows, curves = [], {}
     for name, design in designs.items():
         curves[name] = []
         for n in sizes:
-            result = X.success(scale, X.targeted_policy(scale, name, design, n), design)
+            result = X.success(scale, X.targeted_policy(scale, design, n), design)
             curves[name].append(result)
             rows.append(
                 {

@@ -55,7 +55,7 @@ def main() -> None:
     for name, design in designs.items():
         row = {"design": name, "deltas [cm]": X.fmt_design(design)}
         row |= {
-            f"{link} [cm]": round(v, 1) for link, v in zip(LINKS, X.lengths_cm(design), strict=True)
+            f"{link} [cm]": f"{v:.1f}" for link, v in zip(LINKS, X.lengths_cm(design), strict=True)
         }
         for task in TASKS:
             row[task] = X.success(scale, policy, design, task=task)["success"]

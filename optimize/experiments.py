@@ -88,20 +88,20 @@ SCALES: dict[str, Scale] = {
         image_size=64,
         encoder="small",
         workers=2,
-        base_episodes=2000,
-        base_steps=6000,
+        base_episodes=5000,
+        base_steps=10000,
         batch_size=64,
-        budget=24,
+        budget=20,
         search_episodes=24,
         top_k=3,
-        eval_episodes=100,
+        eval_episodes=64,
         data_sizes=(50, 100, 200, 400, 800),
-        target_steps=3000,
-        extra_designs=3,
-        multitask_episodes=400,
+        target_steps=2000,
+        extra_designs=2,
+        multitask_episodes=300,
         multitask_steps=6000,
-        multitask_budget=16,
-        multitask_search_episodes=12,
+        multitask_budget=12,
+        multitask_search_episodes=8,
     ),
     # The paper: 500k trajectories, 150² images, 1000 designs, 50 at once, 500 / 200 episodes.
     "paper": Scale(
@@ -213,13 +213,21 @@ def best_design(best: dict[str, Any]) -> Morphology:
     return Morphology.from_any(best["top_k"][0]["morph"])
 
 
-def targeted_policy(scale: Scale, name: str, design: Morphology, episodes: int) -> Path:
+def design_key(design: Morphology) -> str:
+    """A folder name for a design: ``human``, or its deltas in mm (equal designs share runs)."""
+    deltas = design.to_dict()
+    if all(abs(v) < 5e-4 for v in deltas.values()):
+        return "human"
+    return "_".join(f"{k[:2]}{round(v * 1000):+d}" for k, v in deltas.items())
+
+
+def targeted_policy(scale: Scale, design: Morphology, episodes: int) -> Path:
     """π^T: PRISM trained on ``episodes`` reach demonstrations of ``design`` alone."""
     from optimize.run import _Timer, collect_stage, train_stage
 
     cfg = _run_config(
         scale,
-        scale.root / "targeted" / name / f"n{episodes}",
+        scale.root / "targeted" / design_key(design) / f"n{episodes}",
         ("reach",),
         episodes=episodes,
         train_steps=scale.target_steps,
@@ -249,7 +257,7 @@ def success(
         image_size=scale.image_size,
     )
     lo, hi = result.interval
-    return {"success": result.success_rate, "ci95": [lo, hi], "episodes": result.episodes}
+    return {"success": result.success_rate, "ci95": [lo, hi], "episodes": len(result.successes)}
 
 
 def random_designs(count: int, seed: int = 12345) -> list[Morphology]:
@@ -285,6 +293,8 @@ def spearman(x: Sequence[float], y: Sequence[float]) -> float:
 def data_for(sizes: Sequence[int], rates: Sequence[float], target: float) -> float | None:
     """Demonstrations at which the curve ``rates`` over ``sizes`` first reaches ``target``,
     interpolated linearly in log(size); None when it never does."""
+    if target <= 0:
+        return None  # any curve "reaches" 0 %: no data figure to give
     for i, rate in enumerate(rates):
         if rate >= target:
             if i == 0:

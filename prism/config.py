@@ -110,6 +110,10 @@ class PRISMConfig:
     """Weight of L_align(z_R, z_P)."""
     weight_bc_privileged: float = 1.0
     """Weight of BC(π_P, â)."""
+    weight_rotation: float = 1.0
+    """Weight of the rotation angle inside L_BC (paper: 1). Our xyz and finger targets are
+    standardised, so their MSE is ~1 while the angle [rad] is ~0.05: a larger weight makes the onboard
+    encoder learn to see the gripper's orientation (docs/prism.md)."""
     align_loss: AlignLossName = "huber"
     """Alignment loss: `huber` (paper) or `mse`."""
     huber_delta: float = 1.0
@@ -157,7 +161,12 @@ class PRISMConfig:
                 raise ConfigError(f"{name}={value!r} must be an integer >= 0")
         _check_positive("lr", self.lr)
         _check_positive("huber_delta", self.huber_delta)
-        for name in ("weight_bc_onboard", "weight_align", "weight_bc_privileged"):
+        for name in (
+            "weight_bc_onboard",
+            "weight_align",
+            "weight_bc_privileged",
+            "weight_rotation",
+        ):
             _check_positive(name, getattr(self, name), allow_zero=True)
         if self.regime == "prism" and (
             self.weight_bc_onboard + self.weight_align + self.weight_bc_privileged == 0

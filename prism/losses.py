@@ -41,7 +41,7 @@ def quaternion_angle(q_pred: torch.Tensor, q_true: torch.Tensor) -> torch.Tensor
     return 2.0 * torch.atan2(torch.linalg.vector_norm(v, dim=-1), w.abs())
 
 
-def bc_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+def bc_loss(pred: torch.Tensor, target: torch.Tensor, rotation_weight: float = 1.0) -> torch.Tensor:
     """Behavioural cloning loss L_BC, averaged over the batch.
 
     MSE over the four numbers xyz and finger, plus the relative rotation angle [rad].
@@ -49,6 +49,7 @@ def bc_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     Args:
         pred: `(B, 8)` predicted actions (the quaternion need not be unit).
         target: `(B, 8)` demonstrated actions.
+        rotation_weight: factor of the angle term (1 in the paper's formula).
 
     Returns:
         Scalar tensor.
@@ -62,7 +63,7 @@ def bc_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     linear_target = torch.cat([target[..., ACTION_XYZ], target[..., ACTION_FINGER]], dim=-1)
     mse = (linear - linear_target).square().mean(dim=-1)  # (B,)
     rotation = quaternion_angle(pred[..., ACTION_QUAT], target[..., ACTION_QUAT])  # (B,)
-    return (mse + rotation).mean()
+    return (mse + rotation_weight * rotation).mean()
 
 
 def align_loss(

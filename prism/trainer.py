@@ -278,9 +278,9 @@ class Trainer:
         target = inputs["action"]
         terms: dict[str, torch.Tensor] = {}
         if pred_r is not None:
-            terms["bc_onboard"] = bc_loss(pred_r.float(), target)
+            terms["bc_onboard"] = bc_loss(pred_r.float(), target, cfg.weight_rotation)
         if pred_p is not None:
-            terms["bc_privileged"] = bc_loss(pred_p.float(), target)
+            terms["bc_privileged"] = bc_loss(pred_p.float(), target, cfg.weight_rotation)
         if z_r is not None and z_p is not None:
             z_r, z_p = z_r.float(), z_p.float()
             stop = "privileged" if frozen else cfg.stop_gradient

@@ -29,6 +29,7 @@ def test_data_for_interpolates_in_log_size():
     """The data a curve needs for a success rate, between two measured sizes in log space."""
     sizes, rates = [10, 100, 1000], [0.1, 0.3, 0.7]
     assert X.data_for(sizes, rates, 0.05) == 10.0
+    assert X.data_for(sizes, rates, 0.0) is None  # nothing to match
     assert X.data_for(sizes, rates, 0.3) == pytest.approx(100.0)
     assert X.data_for(sizes, rates, 0.5) == pytest.approx(math.sqrt(100 * 1000))
     assert X.data_for(sizes, rates, 0.9) is None
