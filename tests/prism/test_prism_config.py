@@ -45,7 +45,7 @@ def test_bad_config_fields(fields: dict, message: str) -> None:
     [
         (
             lambda: ModelConfig(image_encoder="huge"),
-            r"model\.image_encoder='huge' is not one of \['small', 'wide'\]",
+            r"model\.image_encoder='huge' is not one of \['small', 'wide', 'keypoint'\]",
         ),
         (lambda: ModelConfig(embed_dim=0), r"model\.embed_dim=0 must be an integer >= 1"),
         (lambda: AugmentConfig(prob=1.5), r"augment\.prob=1\.5 must lie in \[0, 1\]"),

@@ -37,6 +37,14 @@ def test_ninety_degree_rotation_gives_half_pi() -> None:
     assert loss.item() == pytest.approx(math.pi / 2, abs=1e-6)
 
 
+def test_rotation_weight_scales_only_the_angle() -> None:
+    """rotation_weight multiplies the angle term and leaves the MSE as it is."""
+    pred, target = action((1.0, 0.0, 0.0), rotation_z(math.pi / 2)), action()
+    assert bc_loss(pred, target, rotation_weight=10.0).item() == pytest.approx(
+        0.25 + 10 * math.pi / 2, abs=1e-5
+    )
+
+
 def test_rotation_loss_matches_arccos_formula() -> None:
     """On random quaternions the loss equals 2·arccos(|q̂ᵀq|)."""
     generator = torch.Generator().manual_seed(0)
