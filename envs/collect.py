@@ -248,10 +248,29 @@ def _check_folder(cfg: CollectConfig) -> None:
         meta.write_text(json.dumps(key, indent=2))
 
 
+def _forget_trimmed(cfg: CollectConfig, done: dict[int, dict]) -> None:
+    """A shard an earlier run trimmed to its first ``kept`` episodes (the unit that crossed that run's
+    N) lost its other successes. A run that needs no more than those keeps it as ``kept`` successes;
+    a run that needs more deletes it, so the unit is collected again in full (seeded: the same
+    episodes, then the ones that were dropped)."""
+    before = 0
+    for unit in sorted(done):
+        attrs = done[unit]
+        kept = int(attrs.get("kept", attrs["successes"]))
+        if kept < int(attrs["successes"]):
+            if cfg.episodes > before + kept:
+                (cfg.out / shard_name(unit)).unlink()
+                del done[unit]
+                continue
+            attrs["successes"] = kept
+        before += int(attrs["successes"])
+
+
 def collect(cfg: CollectConfig) -> dict[str, Any]:
     """Runs (or resumes) a collection; returns the summary that is also written to summary.json."""
     _check_folder(cfg)
     done = {int(read_shard_attrs(p)["unit"]): read_shard_attrs(p) for p in shard_paths(cfg.out)}
+    _forget_trimmed(cfg, done)
     max_units = -(-cfg.attempt_limit // cfg.unit_size)
     if done:
         print(f"collect: resuming, {len(done)} unit(s) already in {cfg.out}")

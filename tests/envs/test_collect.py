@@ -91,6 +91,18 @@ def test_rerun_resumes_without_repeating(tmp_path):
     assert len(seeds) == 5 and len(set(seeds)) == 5 and seeds[:2] == first
 
 
+def test_rerun_past_a_trimmed_unit_recollects_it(tmp_path):
+    """N = 3 trims the second unit of 2 attempts to 1 episode; a rerun with N = 5 gets that unit's
+    dropped episode back: the same 5 episodes as a fresh N = 5 run, and the summary counts what is
+    on disk."""
+    collect(small(tmp_path / "a", episodes=3))
+    summary = collect(small(tmp_path / "a", episodes=5))
+    collect(small(tmp_path / "b", episodes=5))
+    assert episode_seeds(tmp_path / "a") == episode_seeds(tmp_path / "b")
+    assert summary["episodes"] == len(episode_seeds(tmp_path / "a")) == 5
+    assert collect(small(tmp_path / "a", episodes=5))["episodes"] == 5  # and a rerun is a no-op
+
+
 def test_settings_mismatch_is_refused(tmp_path):
     """Collecting into a folder made with other settings is a clear error."""
     collect(small(tmp_path, episodes=1))
