@@ -238,7 +238,10 @@ def run(
 ) -> dict:
     """Runs the pipeline; returns the per-stage log also written to ``run.json``."""
     cfg.out.mkdir(parents=True, exist_ok=True)
-    log: dict[str, Any] = {"config": json.loads(json.dumps(dataclasses.asdict(cfg), default=str))}
+    # A rerun keeps the wall times of the stages it skips (they were measured by the earlier run).
+    log_path = cfg.out / "run.json"
+    log: dict[str, Any] = json.loads(log_path.read_text()) if log_path.exists() else {}
+    log["config"] = json.loads(json.dumps(dataclasses.asdict(cfg), default=str))
     timer = _Timer(log)
     t0 = time.perf_counter()
     folders = (
@@ -250,9 +253,12 @@ def run(
     search_dir = search_stage(cfg, policy, timer) if "search" in stages else cfg.out / "search"
     if "report" in stages:
         report_stage(cfg, search_dir, timer)
-    log["total_wall_s"] = round(time.perf_counter() - t0, 1)
-    (cfg.out / "run.json").write_text(json.dumps(log, indent=2))
-    print(f"run: done in {log['total_wall_s']:.0f} s; results in {cfg.out.resolve()}")
+    log["last_run_wall_s"] = round(time.perf_counter() - t0, 1)
+    log["total_wall_s"] = round(
+        sum(v["wall_s"] for v in log.values() if isinstance(v, dict) and "wall_s" in v), 1
+    )
+    log_path.write_text(json.dumps(log, indent=2))
+    print(f"run: done in {log['last_run_wall_s']:.0f} s; results in {cfg.out.resolve()}")
     return log
 
 

@@ -35,6 +35,10 @@ def test_pipeline_runs_and_resumes(tmp_path, capsys):
     run(cfg)
     out = capsys.readouterr().out
     assert out.count("skipping") == 3, out
+    # the rerun kept the first run's stage times in run.json
+    saved = json.loads((tmp_path / "run.json").read_text())
+    assert saved["train"] == log["train"] and saved["search"] == log["search"]
+    assert saved["total_wall_s"] >= log["train"]["wall_s"] + log["search"]["wall_s"] - 0.1
 
 
 def test_presets_and_config_files(tmp_path):
