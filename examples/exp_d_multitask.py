@@ -4,8 +4,8 @@ optimised on the three manipulation tasks (pick, place, close).
 One PRISM policy is trained on all four tasks' demonstrations across random designs; its π_R scores
 designs in two searches, one on reach and one on the mean of pick, place and close. The figure draws
 both designs' link lengths beside the human design's, and each design's π_R success per task. The
-paper: the reach-only design over-fits to reaching (long, thin links), the manipulation one is more
-balanced.
+paper: including the manipulation tasks regularises the design towards shorter, more
+manageable links than the reach-only optimum.
 
     python examples/exp_d_multitask.py --scale small    # docs/results/d_multitask.*
 """
@@ -60,26 +60,37 @@ def main() -> None:
         for task in TASKS:
             row[task] = X.success(scale, policy, design, task=task)["success"]
         row["manipulation mean"] = sum(row[t] for t in TASKS[1:]) / 3
+        for task in TASKS:  # the same network's privileged branch: what the kinematics allow
+            row[f"{task} π_P"] = X.success(scale, policy, design, task=task, mode="privileged")[
+                "success"
+            ]
         row["morph"] = design.to_dict()
         rows.append(row)
     X.write_result(
         NAME,
         scale,
         rows,
-        ["design", *(f"{link} [cm]" for link in LINKS), *TASKS, "manipulation mean"],
+        [
+            "design",
+            *(f"{link} [cm]" for link in LINKS),
+            *TASKS,
+            "manipulation mean",
+            *(f"{t} π_P" for t in TASKS),
+        ],
     )
 
-    fig = Figure(figsize=(11, 3.8))
-    left, right = fig.subplots(1, 2, gridspec_kw={"width_ratios": [7, 4]})
+    fig = Figure(figsize=(15, 3.8))
+    left, middle, right = fig.subplots(1, 3, gridspec_kw={"width_ratios": [7, 4, 4]})
     X.grouped_bars(
         left, list(LINKS), {r["design"]: X.lengths_cm(designs[r["design"]]) for r in rows}
     )
     left.set_ylabel("link length [cm]")
     left.set_title("link lengths")
-    X.grouped_bars(right, list(TASKS), {r["design"]: [r[t] for t in TASKS] for r in rows})
-    right.set_ylabel(f"π_R success ({scale.eval_episodes} episodes)")
-    right.set_ylim(0, 1.05)
-    right.set_title("success per task")
+    for ax, suffix, label in ((middle, "", "onboard π_R"), (right, " π_P", "privileged π_P")):
+        X.grouped_bars(ax, list(TASKS), {r["design"]: [r[t + suffix] for t in TASKS] for r in rows})
+        ax.set_ylabel(f"success ({scale.eval_episodes} episodes)")
+        ax.set_ylim(0, 1.05)
+        ax.set_title(f"{label} success per task")
     fig.suptitle(f"D. reach-only vs manipulation-optimised design, scale {scale.name!r}")
     X.save_figure(fig, NAME)
 
