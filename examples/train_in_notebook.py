@@ -3,7 +3,9 @@
 #
 # The same stages as `magic run`, as notebook cells (VS Code / Jupyter read the `# %%` markers).
 # Sizes are tiny so that this runs on a laptop CPU in a few minutes; scale `EPISODES`, `STEPS` and
-# `IMAGE_SIZE` up for real results.
+# `IMAGE_SIZE` up for real results. It also runs as a script (`python examples/train_in_notebook.py`);
+# that is why it uses one worker: `workers > 1` spawns processes, and a script that starts them from
+# top-level code needs Python's `if __name__ == "__main__":` guard (a notebook does not).
 
 # %%
 from pathlib import Path
@@ -22,7 +24,7 @@ summary = collect(
         task="reach",
         episodes=EPISODES,
         morph="random",
-        workers=2,
+        workers=1,  # 2 in a notebook or under a __main__ guard: twice as fast on 2 cores
         out=OUT / "data",
         image_size=IMAGE_SIZE,
     )
