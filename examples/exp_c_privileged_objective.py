@@ -3,7 +3,8 @@
 The same PRISM policy gives both surrogates: π_R (onboard camera) and π_P (privileged state). A
 search with each names a design; both designs are then scored with both policies. The paper: the
 π_P-optimised design drops by 84 % when the robot has to work from its camera (π_R), while the
-π_R-optimised design does well in both settings.
+π_R-optimised design does well in both settings. The table's last column is the share of the reach
+goal marker that each design's own body hides from its head camera (`magic inspect`'s occlusion rate).
 
     python examples/exp_c_privileged_objective.py --scale small   # docs/results/c_privileged_objective.*
 """
@@ -57,6 +58,7 @@ def main() -> None:
                 "π_R success": onboard["success"],
                 "π_R 95 % CI": onboard["ci95"],
                 "relative drop π_P → π_R": drop,
+                "goal occluded": X.occlusion(scale, design)["reach"],
                 "morph": design.to_dict(),
             }
         )
@@ -72,6 +74,7 @@ def main() -> None:
             "π_R success",
             "π_R 95 % CI",
             "relative drop π_P → π_R",
+            "goal occluded",
         ],
     )
 

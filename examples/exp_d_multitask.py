@@ -6,6 +6,8 @@ designs in two searches, one on reach and one on the mean of pick, place and clo
 both designs' link lengths beside the human design's, and each design's π_R success per task. The
 paper: including the manipulation tasks regularises the design towards shorter, more
 manageable links than the reach-only optimum.
+The table also gives each design's occlusion rate per task (`magic inspect`): the share of the task's
+target that the design's own body hides from its head camera.
 
     python examples/exp_d_multitask.py --scale small    # docs/results/d_multitask.*
 """
@@ -64,6 +66,8 @@ def main() -> None:
             row[f"{task} π_P"] = X.success(scale, policy, design, task=task, mode="privileged")[
                 "success"
             ]
+        hidden = X.occlusion(scale, design)
+        row |= {f"{task} occluded": hidden[task] for task in TASKS}
         row["morph"] = design.to_dict()
         rows.append(row)
     X.write_result(
@@ -76,6 +80,7 @@ def main() -> None:
             *TASKS,
             "manipulation mean",
             *(f"{t} π_P" for t in TASKS),
+            *(f"{t} occluded" for t in TASKS),
         ],
     )
 

@@ -260,6 +260,31 @@ def success(
     return {"success": result.success_rate, "ci95": [lo, hi], "episodes": len(result.successes)}
 
 
+def occlusion(scale: Scale, design: Morphology, episodes: int = 8) -> dict[str, float | None]:
+    """Per task, the share of the task target the design's own body hides from its onboard camera.
+
+    ``magic inspect``'s occlusion rate over ``episodes`` expert episodes per task; its quality sheet
+    (renders included) is kept in ``inspect/<design>/`` and reused.
+    """
+    from morphgym.inspection import InspectConfig, inspect
+
+    out = scale.root / "inspect" / design_key(design)
+    sheet_path = out / "sheet.json"
+    if sheet_path.exists() and json.loads(sheet_path.read_text()).get("episodes") == episodes:
+        sheet = json.loads(sheet_path.read_text())
+    else:
+        sheet = inspect(
+            InspectConfig(
+                morph=json.dumps(design.to_dict()),
+                out=out,
+                episodes=episodes,
+                image_size=scale.image_size,
+            )
+        )
+        sheet_path.write_text(json.dumps({**sheet, "episodes": episodes}, indent=2))
+    return {task: row["occlusion_rate"] for task, row in sheet["tasks"].items()}
+
+
 def random_designs(count: int, seed: int = 12345) -> list[Morphology]:
     """``count`` designs drawn uniformly from the delta ranges (Algorithm 1's distribution)."""
     rng = np.random.default_rng(seed)

@@ -72,6 +72,9 @@ def test_experiment_scripts_write_their_results(tmp_path):
             assert rates and all(0.0 <= v <= 1.0 for v in rates), row
     c = json.loads((tmp_path / "out" / "c_privileged_objective.json").read_text())
     assert [r["design"] for r in c["rows"]] == ["π_R-optimised", "π_P-optimised", "human"]
+    # the reach goal's occlusion rate from the design's quality sheet (kept in the run folder)
+    assert all(0.0 <= r["goal occluded"] <= 1.0 for r in c["rows"]), c["rows"]
+    assert (tmp_path / "runs" / "tiny" / "inspect" / "human" / "sheet.json").exists()
     a = json.loads((tmp_path / "out" / "a_surrogate_fidelity.json").read_text())
     assert [r["design"] for r in a["rows"]] == ["human", "best", "random 0"]
     # the second script found the base run of the first one on disk
