@@ -91,6 +91,17 @@ def _target(env: Any, task: str) -> tuple[mujoco.mjtObj, set[int]]:
     return mujoco.mjtObj.mjOBJ_GEOM, {model.geom("object").id}
 
 
+def _tile(overview: np.ndarray, onboard: np.ndarray) -> np.ndarray:
+    """Overview | onboard view, the onboard image scaled up (nearest pixel) to the overview's
+    height, both at half size."""
+    h = overview.shape[0]
+    k = max(1, h // onboard.shape[0])
+    big = np.kron(onboard, np.ones((k, k, 1), np.uint8))[:h]
+    pad = np.zeros((h, big.shape[1], 3), np.uint8)
+    pad[: big.shape[0]] = big
+    return np.concatenate([overview, pad], axis=1)[::2, ::2]
+
+
 def reachability(morph: Morphology, points: int, seed: int) -> float:
     """Fraction of reach-workspace points (gripper down) that reset-time IK reaches."""
     env = gym.make(ENV_IDS["reach"], morph=morph, image_size=16).unwrapped
@@ -137,10 +148,7 @@ def inspect(cfg: InspectConfig) -> dict[str, Any]:
             expert.reset(obs, info)
             if k == 0:
                 overview = env.render()
-                onboard = np.kron(obs["image"], np.ones((2, 2, 1), np.uint8))
-                pad = np.zeros((overview.shape[0], onboard.shape[1], 3), np.uint8)
-                pad[: onboard.shape[0]] = onboard[: overview.shape[0]]
-                tiles.append(np.concatenate([overview, pad], axis=1)[::2, ::2])
+                tiles.append(_tile(overview, obs["image"]))
             objtype, ids = _target(u, task)
             while True:
                 fraction = meter.visible_fraction(u.data, objtype, ids)
