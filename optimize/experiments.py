@@ -245,7 +245,23 @@ def success(
     task: str = "reach",
     mode: str = "onboard",
 ) -> dict[str, Any]:
-    """Success of ``policy`` on ``design`` over the scale's held-out evaluation episodes."""
+    """Success of ``policy`` on ``design`` over the scale's held-out evaluation episodes.
+
+    The result is kept beside the policy (``<policy>/evals/``, keyed by design, task, mode and
+    episodes) together with its checkpoint's size and modification time, so a rerun that only
+    redraws a figure does not evaluate again, and a retrained policy is evaluated afresh.
+    """
+    cache = None
+    policy = None if policy is None else Path(policy)
+    if policy is not None and (policy / "checkpoint.pt").exists():
+        stat = (policy / "checkpoint.pt").stat()
+        stamp = [stat.st_size, stat.st_mtime_ns]
+        name = f"{design_key(design)}_{task}_{mode}_{scale.eval_episodes}_{HELD_OUT_SEED}.json"
+        cache = policy / "evals" / name
+        if cache.exists():
+            saved = json.loads(cache.read_text())
+            if saved.get("checkpoint") == stamp:
+                return saved["result"]
     result = evaluate(
         None if policy is None else str(policy),
         design,
@@ -257,7 +273,13 @@ def success(
         image_size=scale.image_size,
     )
     lo, hi = result.interval
-    return {"success": result.success_rate, "ci95": [lo, hi], "episodes": len(result.successes)}
+    out = {"success": result.success_rate, "ci95": [lo, hi], "episodes": len(result.successes)}
+    if cache is not None:
+        cache.parent.mkdir(exist_ok=True)
+        tmp = cache.with_suffix(".tmp")
+        tmp.write_text(json.dumps({"checkpoint": stamp, "result": out}))
+        tmp.replace(cache)
+    return out
 
 
 def occlusion(scale: Scale, design: Morphology, episodes: int = 8) -> dict[str, float | None]:

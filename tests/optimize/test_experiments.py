@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from morphgym import Morphology
 from optimize import experiments as X
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -46,7 +47,7 @@ def test_every_scale_is_consistent():
 
 
 @pytest.mark.slow
-def test_experiment_scripts_write_their_results(tmp_path):
+def test_experiment_scripts_write_their_results(tmp_path, monkeypatch):
     """Each example script at the tiny scale writes its table, numbers and figure, and a second
     experiment reuses the first one's base run instead of redoing it."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -80,3 +81,21 @@ def test_experiment_scripts_write_their_results(tmp_path):
     # the second script found the base run of the first one on disk
     assert "already in" in logs["a_surrogate_fidelity"]
     assert "skipping" in logs["a_surrogate_fidelity"]
+
+    # Evaluations are kept beside the policy: C's score of the human design is A's, read back; a
+    # changed checkpoint is evaluated afresh.
+    monkeypatch.setattr(X, "RUNS", tmp_path / "runs")
+    scale, policy, human = (
+        X.SCALES["tiny"],
+        tmp_path / "runs/tiny/base/policy",
+        Morphology.human(),
+    )
+    cached = policy / "evals" / f"human_reach_onboard_{scale.eval_episodes}_{X.HELD_OUT_SEED}.json"
+    saved = json.loads(cached.read_text())
+    assert saved["result"]["success"] == c["rows"][2]["π_R success"] == a["rows"][0]["π_R"]
+    saved["result"]["success"] = 0.123  # a value no 4-episode evaluation gives
+    cached.write_text(json.dumps(saved))
+    assert X.success(scale, policy, human)["success"] == 0.123
+    checkpoint = policy / "checkpoint.pt"
+    os.utime(checkpoint, ns=(checkpoint.stat().st_atime_ns, checkpoint.stat().st_mtime_ns + 10**9))
+    assert X.success(scale, policy, human)["success"] == c["rows"][2]["π_R success"]
