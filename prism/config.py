@@ -132,7 +132,7 @@ class PRISMConfig:
     num_workers: int = 2
     """DataLoader worker processes (0 = load in the training process)."""
     num_threads: int = 0
-    """torch intra-op CPU threads; 0 keeps torch's default."""
+    """torch intra-op CPU threads; 0 = the cores the DataLoader workers leave free (at least 1)."""
     log_every: int = 10
     """Steps between two lines of metrics.jsonl."""
     checkpoint_every: int = 500

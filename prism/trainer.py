@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -114,6 +115,18 @@ class MetricsLog:
             f.write(json.dumps(record) + "\n")
 
 
+def default_threads(num_workers: int) -> int:
+    """torch threads that leave a core to each DataLoader worker (at least 1).
+
+    Two workers and torch's default of one thread per core oversubscribe a 2-core CPU: the OpenMP
+    threads then wait on each other. With one busy process beside the run, 2 threads trained at
+    250–265 samples/s and 1 thread at 1320–1680; on the idle machine both ran at 1718
+    (docs/performance.md, "Training threads").
+    """
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, (cores or 1) - num_workers)
+
+
 class Trainer:
     """Trains a MAGIC policy with PRISM, or with one of the baseline regimes (see `PRISMConfig`).
 
@@ -158,8 +171,7 @@ class Trainer:
             raise ConfigError(f"eval_every={eval_every} must be >= 0")
         if not isinstance(dataset, PrismDataset):
             dataset = PrismDataset(dataset, load_images=self.cfg.uses_onboard)
-        if self.cfg.num_threads:
-            torch.set_num_threads(self.cfg.num_threads)
+        torch.set_num_threads(self.cfg.num_threads or default_threads(self.cfg.num_workers))
         out = self.cfg.out
         out.mkdir(parents=True, exist_ok=True)
         resumed: Checkpoint | None = None

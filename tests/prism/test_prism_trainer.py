@@ -264,3 +264,15 @@ def test_image_size_must_match_the_resumed_run(
     other = write_shard(tmp_path / "big.hdf5", num_episodes=1, steps=4, image_size=48)
     with pytest.raises(DatasetError, match=r"48 px.*32 px"):
         Trainer(make_config(steps=2, resume=True)).fit(other)
+
+
+def test_default_threads_leave_a_core_per_loader_worker():
+    """0 threads means the cores the DataLoader workers leave free, never fewer than one."""
+    import os
+
+    from prism.trainer import default_threads
+
+    cores = len(os.sched_getaffinity(0))
+    assert default_threads(0) == cores
+    assert default_threads(1) == max(1, cores - 1)
+    assert default_threads(cores + 5) == 1
