@@ -102,25 +102,15 @@ def child_train(data: str, out: str, steps: int, batch_size: int, workers: int) 
     return {"wall_s": time.perf_counter() - t0, "last": records[-1], **_peak_rss_mib()}
 
 
-def child_eval(policy: str, episodes: int, image_size: int, envs: int) -> dict:
-    """The evaluator, then the same envs stepped alone with random actions for as many steps."""
+def _envs_alone(morph: tuple, lengths: dict[int, int], envs: int, image_size: int) -> None:
+    """The evaluator's envs, seeds and episode lengths, stepped with random actions."""
     import numpy as np
-    import torch
 
     import morphgym
-    from optimize.evaluate import evaluate
 
-    t0 = time.perf_counter()
-    result = evaluate(
-        policy, None, "reach", episodes, mode="onboard", envs_per_worker=envs, image_size=image_size
-    )
-    eval_s = time.perf_counter() - t0
-    lengths = dict(zip(result.seeds, result.steps))
-    envs = min(envs, len(result.seeds))  # as many envs as the evaluator made
-    t0 = time.perf_counter()
-    vec = morphgym.make_vec(morphgym.ENV_IDS["reach"], [result.morph] * envs, image_size=image_size)
+    vec = morphgym.make_vec(morphgym.ENV_IDS["reach"], [morph] * envs, image_size=image_size)
     sub = vec.envs
-    queue = list(result.seeds)
+    queue = list(lengths)
     slots: list[list[int] | None] = [None] * envs  # [seed, steps left]
     rng = np.random.default_rng(0)
     for i in range(envs):
@@ -142,18 +132,147 @@ def child_eval(policy: str, episodes: int, image_size: int, envs: int) -> dict:
                 else:
                     slots[i] = None
     vec.close()
-    env_s = time.perf_counter() - t0
-    return {
-        "episodes": len(result.seeds),
+
+
+def _timed(fn: Any) -> tuple[Any, float, float]:
+    """(result, wall s, CPU s of this process: every thread, llvmpipe's included)."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - wall, time.process_time() - cpu
+
+
+def _median_ms(fn: Any, n: int = 100) -> float:
+    import numpy as np
+
+    for _ in range(3):
+        fn()
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)) * 1e3
+
+
+def _cap(policy: str, image_size: int, envs: int, precision: str) -> dict[str, float]:
+    """What the model allows: env step [ms] against `Policy.act` per observation at batch `envs`."""
+    import gymnasium as gym
+    import numpy as np
+    import torch
+
+    import morphgym  # noqa: F401  (registers the ids)
+    from optimize.evaluate import _stack
+    from prism import load_policy
+
+    torch.set_num_threads(1)
+    pol = load_policy(policy, precision=precision)  # type: ignore[arg-type]
+    env = gym.make("MorphReach-v0", image_size=image_size)
+    obs, _ = env.reset(seed=0)
+    batch = _stack([obs] * envs)
+    act_ms = _median_ms(lambda: pol.act(batch)) / envs
+    rng = np.random.default_rng(0)
+    low, high = env.action_space.low, env.action_space.high
+    step_ms = _median_ms(lambda: env.step(rng.uniform(low, high).astype(np.float32)))
+    env.close()
+    return {"act_ms_per_obs": act_ms, "step_ms": step_ms, "cap": step_ms / (step_ms + act_ms)}
+
+
+def child_eval(
+    policy: str, episodes: int, image_size: int, envs: int, repeats: int, precisions: list[str]
+) -> dict:
+    """The evaluator at each precision, then the same envs stepped alone with random actions for
+    as many steps; ``repeats`` rounds, the order within a round rotating. Ratios of wall and of
+    CPU time are taken within a round, then their median over rounds."""
+    import numpy as np
+    import torch
+
+    import prism.policy
+    from optimize.evaluate import evaluate
+
+    # Time spent in Policy.act inside the evaluator, so that the report can split the evaluator's
+    # time into inference and the rest (the envs, stepped with the policy's actions).
+    act, acting = prism.policy.Policy.act, [0.0]
+
+    def timed_act(self: Any, *a: Any, **k: Any) -> Any:
+        t0 = time.perf_counter()
+        try:
+            return act(self, *a, **k)
+        finally:
+            acting[0] += time.perf_counter() - t0
+
+    prism.policy.Policy.act = timed_act  # type: ignore[method-assign]
+
+    def run_eval(precision: str) -> Any:
+        acting[0] = 0.0
+        return evaluate(
+            policy,
+            None,
+            "reach",
+            episodes,
+            mode="onboard",
+            envs_per_worker=envs,
+            image_size=image_size,
+            precision=precision,  # type: ignore[arg-type]
+        )
+
+    first = run_eval(precisions[0])  # loads the policy once; its lengths fix the envs' episodes
+    lengths = dict(zip(first.seeds, first.steps))
+    envs = min(envs, len(first.seeds))  # as many envs as the evaluator made
+    jobs = [*precisions, "envs alone"]
+    rounds = []
+    for r in range(repeats):
+        row: dict[str, Any] = {}
+        for job in jobs[r % len(jobs) :] + jobs[: r % len(jobs)]:
+            if job == "envs alone":
+                _, wall, cpu = _timed(lambda: _envs_alone(first.morph, lengths, envs, image_size))
+            else:
+                result, wall, cpu = _timed(lambda job=job: run_eval(job))
+                row[f"{job} success_rate"] = result.success_rate
+            row[job] = {"wall_s": wall, "cpu_s": cpu, "act_s": acting[0]}
+        rounds.append(row)
+    out: dict[str, Any] = {
+        "episodes": len(first.seeds),
         "envs": envs,
-        "env_steps": int(sum(result.steps)),
-        "eval_s": eval_s,
-        "env_alone_s": env_s,
+        "env_steps": int(sum(first.steps)),
+        "repeats": repeats,
         "torch_threads": torch.get_num_threads(),
-        "eval_episodes_per_s": len(result.seeds) / eval_s,
-        "env_alone_episodes_per_s": len(result.seeds) / env_s,
-        **_peak_rss_mib(),
+        "rounds": rounds,
     }
+    for precision in precisions:
+        out[precision] = {
+            f"ratio_{clock}": float(
+                np.median(
+                    [
+                        row["envs alone"][f"{clock}_s"] / row[precision][f"{clock}_s"]
+                        for row in rounds
+                    ]
+                )
+            )
+            for clock in ("wall", "cpu")
+        } | {
+            "eval_episodes_per_s": len(first.seeds)
+            / float(np.median([row[precision]["wall_s"] for row in rounds])),
+            "success_rate": rounds[0][f"{precision} success_rate"],
+            # The evaluator's envs (its time less Policy.act) against the envs alone, in wall time:
+            # below 1 when the policy's actions make the episodes dearer to simulate and render.
+            "ratio_wall_without_act": float(
+                np.median(
+                    [
+                        row["envs alone"]["wall_s"]
+                        / (row[precision]["wall_s"] - row[precision]["act_s"])
+                        for row in rounds
+                    ]
+                )
+            ),
+            "act_share": float(
+                np.median([row[precision]["act_s"] / row[precision]["wall_s"] for row in rounds])
+            ),
+            **_cap(policy, image_size, envs, precision),
+        }
+    out["env_alone_episodes_per_s"] = len(first.seeds) / float(
+        np.median([row["envs alone"]["wall_s"] for row in rounds])
+    )
+    return out | _peak_rss_mib()
 
 
 CHILDREN = {"collect": child_collect, "train": child_train, "eval": child_eval}
@@ -240,27 +359,45 @@ def training_figures(run_it: bool) -> dict | None:
 
 # ------------------------------------------------------------------------------------- report
 def print_report(r: dict[str, Any]) -> None:
-    c = r["collection"]
-    print(f"\nCollection: reach, random designs, {r['args']['image_size']}², successes per minute")
-    print(f"  {'1 worker':>9} {'2 workers':>10} {'2 / 1':>7} {'target':>7}")
-    one, two = c["1_workers"], c["2_workers"]
-    print(
-        f"  {one['successes_per_min']:9.1f} {two['successes_per_min']:10.1f} "
-        f"{c['ratio_2_over_1']:7.2f} {c['target']:7.2f}"
-    )
-    for w, row in (("1", one), ("2", two)):
-        busy = row["kept_units_busy_s"] / row["wall_s"]
-        print(f"  {w} worker(s): {row['wall_s']:.1f} s wall, units busy {busy:.2f}x wall")
-    e = r["evaluation"]
-    print(
-        f"\nEvaluation: reach, {e['episodes']} episodes, {e['envs']} envs stepped together, "
-        f"{r['args']['image_size']}², episodes/s"
-    )
-    print(f"  {'evaluator':>10} {'envs alone':>11} {'ratio':>7} {'target':>7}")
-    print(
-        f"  {e['eval_episodes_per_s']:10.3f} {e['env_alone_episodes_per_s']:11.3f} "
-        f"{e['ratio']:7.3f} {TARGETS['eval_over_env']:7.2f}"
-    )
+    size = r["args"]["image_size"]
+    c = r.get("collection")
+    if c:
+        print(f"\nCollection: reach, random designs, {size}², successes per minute")
+        print(f"  {'1 worker':>9} {'2 workers':>10} {'2 / 1':>7} {'target':>7}")
+        one, two = c["1_workers"], c["2_workers"]
+        print(
+            f"  {one['successes_per_min']:9.1f} {two['successes_per_min']:10.1f} "
+            f"{c['ratio_2_over_1']:7.2f} {c['target']:7.2f}"
+        )
+        for w, row in (("1", one), ("2", two)):
+            busy = row["kept_units_busy_s"] / row["wall_s"]
+            print(f"  {w} worker(s): {row['wall_s']:.1f} s wall, units busy {busy:.2f}x wall")
+    e = r.get("evaluation")
+    if e:
+        print(
+            f"\nEvaluation: reach, {e['episodes']} episodes ({e['env_steps']} steps), {e['envs']} envs "
+            f"stepped together, {size}², median of {e['repeats']} alternated rounds"
+        )
+        print(f"  envs alone: {e['env_alone_episodes_per_s']:.3f} episodes/s")
+        print(
+            f"  {'precision':>10} {'episodes/s':>11} {'ratio wall':>11} {'ratio CPU':>10} "
+            f"{'act ms/obs':>11} {'step ms':>8} {'cap':>6} {'act share':>10} {'w/o act':>8} "
+            f"{'success':>8} {'target':>7}"
+        )
+        for precision in ("float32", "bfloat16"):
+            x = e.get(precision)
+            if x:
+                print(
+                    f"  {precision:>10} {x['eval_episodes_per_s']:11.3f} {x['ratio_wall']:11.3f} "
+                    f"{x['ratio_cpu']:10.3f} {x['act_ms_per_obs']:11.3f} {x['step_ms']:8.3f} "
+                    f"{x['cap']:6.3f} {x['act_share']:10.3f} {x['ratio_wall_without_act']:8.3f} "
+                    f"{x['success_rate']:8.3f} {TARGETS['eval_over_env']:7.2f}"
+                )
+        print(
+            "  cap = step / (step + act per observation), both timed alone: the ratio if nothing "
+            "else cost time\n  act share = the evaluator's time in Policy.act; w/o act = envs "
+            "alone / (evaluator - Policy.act): its envs, stepped with the policy's actions"
+        )
     t = r.get("training")
     if t:
         print(f"\nTraining (bench_prism_pipeline.py, {t['date']}, {t['device']})")
@@ -269,15 +406,22 @@ def print_report(r: dict[str, Any]) -> None:
             f"{t['samples_per_s_model_alone']} samples/s = {t['ratio']} "
             f"(median of pairs {t['ratio_median_of_pairs']}); target >= {TARGETS['train_pipeline']}"
         )
-    m = r["memory"]
-    print("\nMemory, peak RSS [MiB]")
-    for label, value in (
-        ("collection, 1 worker (the worker is the process)", c["1_workers"]["self_MiB"]),
-        ("collection, 2 workers: largest worker", c["2_workers"]["largest_child_MiB"]),
-        ("training at quick scale: trainer process", m["self_MiB"]),
-        ("training at quick scale: largest DataLoader worker", m["largest_child_MiB"]),
-    ):
-        print(f"  {label:<52} {value:8.0f}")
+    m = r.get("memory")
+    rows = []
+    if c:
+        rows += [
+            ("collection, 1 worker (the worker is the process)", c["1_workers"]["self_MiB"]),
+            ("collection, 2 workers: largest worker", c["2_workers"]["largest_child_MiB"]),
+        ]
+    if m:
+        rows += [
+            ("training at quick scale: trainer process", m["self_MiB"]),
+            ("training at quick scale: largest DataLoader worker", m["largest_child_MiB"]),
+        ]
+    if rows:
+        print("\nMemory, peak RSS [MiB]")
+        for label, value in rows:
+            print(f"  {label:<52} {value:8.0f}")
 
 
 def main() -> None:
@@ -289,6 +433,18 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=1, help="alternated collection runs")
     parser.add_argument("--image-size", type=int, default=150)
     parser.add_argument("--eval-episodes", type=int, default=8)
+    parser.add_argument("--eval-envs", type=int, default=8, help="envs stepped together")
+    parser.add_argument("--eval-repeats", type=int, default=3, help="alternated evaluation rounds")
+    parser.add_argument(
+        "--precisions",
+        nargs="+",
+        default=["float32", "bfloat16"],
+        choices=["float32", "bfloat16"],
+        help="evaluator precisions to measure (prism.Policy)",
+    )
+    parser.add_argument(
+        "--only", choices=["collection", "evaluation", "memory"], help="run one stage alone"
+    )
     parser.add_argument("--policy", default=None, help="a PRISM run or checkpoint to evaluate")
     parser.add_argument("--train-steps", type=int, default=30, help="steps of the memory run")
     parser.add_argument("--train", action="store_true", help="run bench_prism_pipeline.py first")
@@ -302,14 +458,23 @@ def main() -> None:
     }
     with tempfile.TemporaryDirectory(prefix="bench-pipeline-") as tmp:
         root = Path(tmp)
-        result["collection"] = bench_collection(root, args.episodes, args.image_size, args.repeats)
-        policy = args.policy or tiny_policy(root, args.image_size)
-        e = run_child(
-            "eval", policy=policy, episodes=args.eval_episodes, image_size=args.image_size, envs=8
-        )
-        e["ratio"] = e["eval_episodes_per_s"] / e["env_alone_episodes_per_s"]
-        result["evaluation"] = e
-        result["memory"] = bench_memory_training(root, args.train_steps)
+        if args.only in (None, "collection"):
+            result["collection"] = bench_collection(
+                root, args.episodes, args.image_size, args.repeats
+            )
+        if args.only in (None, "evaluation"):
+            policy = args.policy or tiny_policy(root, args.image_size)
+            result["evaluation"] = run_child(
+                "eval",
+                policy=policy,
+                episodes=args.eval_episodes,
+                image_size=args.image_size,
+                envs=args.eval_envs,
+                repeats=args.eval_repeats,
+                precisions=args.precisions,
+            )
+        if args.only in (None, "memory"):
+            result["memory"] = bench_memory_training(root, args.train_steps)
     result["training"] = training_figures(args.train)
     result["load_after"] = round(os.getloadavg()[0], 1)
     result["wall_s"] = time.perf_counter() - t0

@@ -20,6 +20,7 @@ from morphgym.morphology import MorphLike, Morphology
 
 Mode = Literal["onboard", "privileged", "expert"]
 Backend = Literal["process", "ray"]
+Precision = Literal["float32", "bfloat16"]
 #: The paper's episodes per design: 500 reach episodes, 200 per manipulation sub-task.
 PAPER_EPISODES = {"reach": 500, "pick": 200, "place": 200, "close": 200}
 #: First episode seed of every search and experiment evaluation. Collection attempt i uses seed i
@@ -77,6 +78,7 @@ def _run_batch(
     seeds: list[int],
     image_size: int,
     envs_per_worker: int,
+    precision: str = "float32",
 ) -> list[tuple[int, bool, int]]:
     """Episodes ``seeds`` on ``envs_per_worker`` envs stepped together; (seed, success, steps)."""
     policy = None
@@ -88,8 +90,10 @@ def _run_batch(
         # One thread: with MuJoCo (or another worker) on the other core, torch's second OpenMP
         # thread stalls every op (a batch of 8 took 77–210 ms instead of 4 ms; docs/performance.md).
         torch.set_num_threads(1)
-        policy = _POLICIES.get(policy_path) or _POLICIES.setdefault(
-            policy_path, load_policy(policy_path)
+        key = (policy_path, precision)
+        policy = _POLICIES.get(key) or _POLICIES.setdefault(
+            key,
+            load_policy(policy_path, precision=precision),  # type: ignore[arg-type]
         )
     env_id = morphgym.ENV_IDS[task]
     n = min(envs_per_worker, len(seeds))
@@ -124,7 +128,7 @@ def _run_batch(
     return out
 
 
-_POLICIES: dict[str | None, Any] = {}
+_POLICIES: dict[tuple[str | None, str], Any] = {}
 
 
 def _start(env: Any, expert: Any, seed: int) -> dict[str, Any]:
@@ -156,6 +160,7 @@ def evaluate(
     envs_per_worker: int = 8,
     image_size: int = 150,
     backend: Backend = "process",
+    precision: Precision = "float32",
 ) -> EvalResult:
     """Success rate of ``policy`` (a run folder or checkpoint) on design ``morph`` for ``task``.
 
@@ -172,11 +177,16 @@ def evaluate(
         backend: ``process`` (a local process pool, or this process when ``workers == 1``) or
             ``ray`` (one Ray task per chunk of seeds; joins the cluster of ``RAY_ADDRESS`` or starts
             a local Ray). Results do not depend on it.
+        precision: ``float32`` or ``bfloat16`` image convolutions (``prism.Policy``): bfloat16 is
+            2.5–2.8× faster on CPUs with native bfloat16 and changes individual episodes, not the
+            success rate beyond the noise (docs/performance.md, "Evaluation").
     """
     if task not in morphgym.TASKS:
         raise EvaluationError(f"unknown task {task!r}; valid tasks are {list(morphgym.TASKS)}")
     if mode not in ("onboard", "privileged", "expert"):
         raise EvaluationError(f"mode {mode!r} is not 'onboard', 'privileged' or 'expert'")
+    if precision not in ("float32", "bfloat16"):
+        raise EvaluationError(f"precision {precision!r} is not 'float32' or 'bfloat16'")
     if backend not in ("process", "ray"):
         raise EvaluationError(f"backend {backend!r} is not 'process' or 'ray'")
     if (policy is None) != (mode == "expert"):
@@ -195,7 +205,7 @@ def evaluate(
     path = None if policy is None else str(policy)
     args = (path, mode, design, task)
     calls = [
-        (*args, c, image_size, envs_per_worker)
+        (*args, c, image_size, envs_per_worker, precision)
         for c in (seeds[i::workers] for i in range(workers))
         if c
     ]

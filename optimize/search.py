@@ -67,6 +67,13 @@ class SearchConfig:
     ] = 0
     image_size: Annotated[int, tyro.conf.arg(help="onboard image side; match the policy")] = 150
     workers: Annotated[int, tyro.conf.arg(help="evaluator workers per design")] = 1
+    envs_per_worker: Annotated[
+        int, tyro.conf.arg(help="envs stepped together per worker: the policy's batch")
+    ] = 8
+    precision: Annotated[
+        Literal["float32", "bfloat16"],
+        tyro.conf.arg(help="the policy's image convolutions; bfloat16 is faster on CPUs with it"),
+    ] = "float32"
     backend: Annotated[
         Literal["process", "ray"],
         tyro.conf.arg(help="evaluator workers: processes, or Ray tasks (RAY_ADDRESS or local)"),
@@ -77,7 +84,14 @@ class SearchConfig:
             raise ValueError(
                 "--policy is needed for objectives onboard/privileged, and not for expert"
             )
-        for name in ("budget", "parallel", "episodes", "top_k_episodes", "workers"):
+        for name in (
+            "budget",
+            "parallel",
+            "episodes",
+            "top_k_episodes",
+            "workers",
+            "envs_per_worker",
+        ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
 
@@ -133,8 +147,10 @@ def surrogate(cfg: SearchConfig, morph: Morphology, episodes: int) -> dict[str, 
             seed=HELD_OUT_SEED + cfg.seed,
             mode=cfg.objective,
             workers=cfg.workers,
+            envs_per_worker=cfg.envs_per_worker,
             image_size=cfg.image_size,
             backend=cfg.backend,
+            precision=cfg.precision,
         ).success_rate
         for task in TASK_GROUPS[cfg.task]
     }

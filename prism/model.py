@@ -7,6 +7,7 @@ head maps (z, z_M) to an action in the model's space (standardised xyz and finge
 
 from __future__ import annotations
 
+import copy
 import itertools
 from collections.abc import Mapping
 
@@ -108,8 +109,33 @@ class ImageEncoder(nn.Module):
 
     def forward(self, image: torch.Tensor, goal: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
         """`image` (B, 3, H, W) in [0, 1], `goal` (B, 7) standardised, `task` (B, 4) → (B, D)."""
-        features = self.image_fc(self.cnn(image - 0.5))
-        return F.normalize(self.fuse(torch.cat([features, goal, task], dim=-1)), dim=-1)
+        return self.embed(self.cnn(image - 0.5), goal, task)
+
+    def embed(self, features: torch.Tensor, goal: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+        """z_R (B, D) from the CNN's output `features` (any float dtype; the rest runs in float32)."""
+        x = self.image_fc(features.float())
+        return F.normalize(self.fuse(torch.cat([x, goal, task], dim=-1)), dim=-1)
+
+    def pixel_cnn(self, dtype: torch.dtype = torch.float32) -> nn.Sequential:
+        """A copy of the CNN for inference, in `dtype`, that reads pixels as they come.
+
+        Its input is `(image − 127.5)` with `image` the (B, 3, H, W) uint8 pixels, cast to `dtype`:
+        one pass over the image, exact in bfloat16 too (every half-integer up to 127.5 is). The
+        first convolution's weights are divided by 255 to make up for it, and zero padding still
+        means grey, so in float32 it computes what `cnn(image / 255 − 0.5)` does (to rounding)
+        in half the time at 150² (the scaling and centring were two more passes over the batch).
+        The ReLUs work in place. The copy does not follow later changes to the weights.
+        """
+        cnn = copy.deepcopy(self.cnn)
+        first = cnn[0]
+        if not isinstance(first, nn.Conv2d):
+            raise TypeError(f"the CNN starts with {type(first).__name__}, not a convolution")
+        with torch.no_grad():
+            first.weight.div_(255.0)
+        for i, layer in enumerate(cnn):
+            if isinstance(layer, nn.ReLU):
+                cnn[i] = nn.ReLU(inplace=True)
+        return cnn.to(dtype).eval().requires_grad_(False)
 
 
 class MagicModel(nn.Module):

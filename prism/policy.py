@@ -17,6 +17,8 @@ from prism.schema import LOWDIM_WIDTHS, flatten_privileged
 from prism.stats import Statistics
 
 Mode = Literal["onboard", "privileged"]
+Precision = Literal["float32", "bfloat16"]
+_DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 _INPUTS: dict[str, tuple[str, ...]] = {
     "onboard": ("image", "goal", "task", "morph"),
     "privileged": ("privileged", "task", "morph"),
@@ -77,12 +79,42 @@ class Policy:
         model: the trained network (with its statistics).
         config: the configuration it was trained with.
         step: the optimiser steps it was trained for.
+        precision: dtype of the image encoder's convolutions when acting. ``float32`` is the
+            network as trained. ``bfloat16`` is for inference only: on a CPU with native
+            bfloat16 (AVX512-BF16 or AMX) the convolutions run ~2× faster at 150², and the
+            experiments' policies succeed as often within the noise (docs/performance.md,
+            "Evaluation"); on other CPUs it is slower. The MLPs and π_P always run in float32.
+
+    `act` runs the image encoder's CNN from `ImageEncoder.pixel_cnn`, a copy that is made again
+    whenever the model's CNN weights have changed since (a training step, `load_state_dict`).
     """
 
-    def __init__(self, model: MagicModel, config: PRISMConfig, step: int = 0) -> None:
+    def __init__(
+        self,
+        model: MagicModel,
+        config: PRISMConfig,
+        step: int = 0,
+        precision: Precision = "float32",
+    ) -> None:
+        if precision not in _DTYPES:
+            raise ConfigError(f"precision={precision!r} is not one of {list(_DTYPES)}")
         self.model = model
         self.config = config
         self.step = step
+        self.precision = precision
+        self._dtype = _DTYPES[precision]
+        self._pixel_cnn: torch.nn.Module | None = None
+        self._pixel_key: tuple[Any, ...] = ()
+
+    def _cnn(self) -> torch.nn.Module:
+        """`ImageEncoder.pixel_cnn`, rebuilt when the CNN's weights changed (their version
+        counters move with every in-place update) or moved to another device."""
+        params = list(self.model.onboard_encoder.cnn.parameters())
+        key = (params[0].device, *(p._version for p in params))
+        if self._pixel_cnn is None or key != self._pixel_key:
+            self._pixel_cnn = self.model.onboard_encoder.pixel_cnn(self._dtype)
+            self._pixel_key = key
+        return self._pixel_cnn
 
     @property
     def stats(self) -> Statistics:
@@ -123,24 +155,38 @@ class Policy:
             )
         batch, single = observation_batch(obs, mode, self.stats.image_size)
         model = self.model
+        cnn = self._cnn() if mode == "onboard" else None
         with torch.inference_mode():
-            inputs = model.prepare({key: torch.from_numpy(value) for key, value in batch.items()})
-            z = (
-                model.encode_onboard(inputs)
-                if mode == "onboard"
-                else model.encode_privileged(inputs)
-            )
+            tensors = {key: torch.from_numpy(value) for key, value in batch.items()}
+            pixels = tensors.pop("image", None)
+            inputs = model.prepare(tensors)
+            if cnn is None:
+                z = model.encode_privileged(inputs)
+            else:  # the uint8 pixels go straight to the CNN (`ImageEncoder.pixel_cnn`)
+                assert pixels is not None
+                x = pixels.to(model.device).permute(0, 3, 1, 2).to(self._dtype).sub_(127.5)
+                z = model.onboard_encoder.embed(cnn(x), inputs["goal"], inputs["task"])
             action = model.to_env_action(model.policy(z, model.encode_morph(inputs)))
         out = action.cpu().numpy().astype(np.float32)
         return out[0] if single else out
 
 
-def load_policy(path: str | Path, device: str | torch.device = "cpu") -> Policy:
+def load_policy(
+    path: str | Path, device: str | torch.device = "cpu", precision: Precision = "float32"
+) -> Policy:
     """Load a policy from a run folder (its latest checkpoint) or a checkpoint file.
+
+    Args:
+        path: a run folder or a checkpoint file.
+        device: where the weights go.
+        precision: ``float32`` (as trained) or ``bfloat16`` convolutions; see `Policy`.
 
     Raises:
         CheckpointError: see `load_checkpoint`; or the weights do not fit the saved config.
+        ConfigError: an unknown precision.
     """
+    if precision not in _DTYPES:
+        raise ConfigError(f"precision={precision!r} is not one of {list(_DTYPES)}")
     checkpoint = load_checkpoint(path, map_location=device)
     model = build_model(checkpoint.config.model, checkpoint.stats, device)
     try:
@@ -150,4 +196,4 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu") -> Policy:
             f"{path}: the weights do not fit the saved model config: {err}"
         ) from err
     model.eval()
-    return Policy(model, checkpoint.config, checkpoint.step)
+    return Policy(model, checkpoint.config, checkpoint.step, precision)

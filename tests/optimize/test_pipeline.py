@@ -26,6 +26,10 @@ def test_collect_train_evaluate(tmp_path):
     policy = load_policy(run)
     result = evaluate(str(run), None, "pick", episodes=2, image_size=32, envs_per_worker=2)
     assert len(result.successes) == 2 and 0.0 <= result.success_rate <= 1.0
+    fast = evaluate(
+        str(run), None, "pick", episodes=2, image_size=32, envs_per_worker=2, precision="bfloat16"
+    )
+    assert fast.seeds == result.seeds and len(fast.steps) == 2
     assert json.loads((run / "config.json").read_text())["steps"] == 4
     with h5py.File(sorted(data.glob("*.hdf5"))[0], "r") as f:
         g = f["data/demo_0"]

@@ -84,6 +84,10 @@ def test_bad_evaluator_arguments():
         evaluate(None, None, "reach", mode="onboard")
     with pytest.raises(ValueError, match="--policy is needed"):
         SearchConfig(objective="onboard")
+    with pytest.raises(ValueError, match="precision 'float16' is not 'float32' or 'bfloat16'"):
+        evaluate("runs/any", None, "reach", precision="float16")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="envs_per_worker must be >= 1, got 0"):
+        SearchConfig(objective="expert", envs_per_worker=0)
 
 
 @pytest.mark.slow

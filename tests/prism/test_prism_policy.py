@@ -79,6 +79,56 @@ def test_privileged_mode_ignores_the_image(policy: Policy) -> None:
     assert policy.act(obs, mode="privileged").shape == (8,)
 
 
+def _training_path(model: MagicModel, obs: dict) -> np.ndarray:
+    """π_R's actions the way training computes them: `prepare` (pixels / 255), then forward."""
+    batch = {k: torch.tensor(np.array(v)) for k, v in obs.items() if k != "privileged"}
+    with torch.no_grad():
+        inputs = model.prepare(batch)
+        z = model.encode_onboard(inputs)
+        return model.to_env_action(model.policy(z, model.encode_morph(inputs))).numpy()
+
+
+@pytest.mark.parametrize("encoder", ["small", "wide", "keypoint"])
+@pytest.mark.parametrize("size", [32, 150])
+def test_act_computes_what_training_computes(dataset_dir: Path, encoder: str, size: int) -> None:
+    """`act` feeds raw pixels to `ImageEncoder.pixel_cnn` (first conv scaled by 1/255, centred
+    input): the same actions as the training path, borders (zero padding) included."""
+    torch.manual_seed(1)
+    stats = PrismDataset(dataset_dir).statistics()
+    stats = type(stats)(**{**stats.__dict__, "image_size": size})
+    model = MagicModel(ModelConfig(image_encoder=encoder, hidden_dim=32), stats).eval()
+    obs = random_observation(batch=4, image_size=size, seed=3)
+    actions = Policy(model, PRISMConfig()).act(obs)
+    np.testing.assert_allclose(actions, _training_path(model, obs), atol=2e-5, rtol=0)
+
+
+def test_bfloat16_act_is_close_to_float32(policy: Policy) -> None:
+    """bfloat16 convolutions change the actions by rounding only; an unknown precision is named."""
+    fast = Policy(policy.model, policy.config, precision="bfloat16")
+    obs = random_observation(batch=4, seed=5)
+    a16, a32 = fast.act(obs), policy.act(obs)
+    assert not np.array_equal(a16, a32)  # the bfloat16 copy is in use
+    np.testing.assert_allclose(a16, a32, atol=0.02, rtol=0)
+    assert next(policy.model.onboard_encoder.cnn.parameters()).dtype == torch.float32
+    with pytest.raises(ConfigError, match=r"'float16'.*\['float32', 'bfloat16'\]"):
+        Policy(policy.model, policy.config, precision="float16")  # type: ignore[arg-type]
+
+
+def test_act_follows_changes_to_the_weights(dataset_dir: Path) -> None:
+    """The pixel CNN is a copy: after an in-place update of the weights (an optimiser step,
+    `load_state_dict`), `act` uses the new ones, as the trainer's `eval_fn` expects."""
+    torch.manual_seed(2)
+    model = MagicModel(ModelConfig(hidden_dim=32), PrismDataset(dataset_dir).statistics()).eval()
+    policy, obs = Policy(model, PRISMConfig()), random_observation(batch=2, seed=7)
+    before = policy.act(obs)
+    with torch.no_grad():
+        for weight in model.onboard_encoder.cnn.parameters():
+            weight.copy_(torch.randn_like(weight))
+    after = policy.act(obs)
+    assert np.abs(after - before).max() > 1e-2
+    np.testing.assert_allclose(after, _training_path(model, obs), atol=2e-5, rtol=0)
+
+
 def test_missing_key_is_named(policy: Policy) -> None:
     """An observation without goal names the required keys."""
     obs = random_observation()
