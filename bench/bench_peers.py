@@ -97,7 +97,7 @@ def _robosuite_step_times(steps: int, size: int, camera: bool) -> tuple[list[flo
     env.reset()
     low, high = env.action_spec
     rng = np.random.default_rng(0)
-    times, cpu = [], []
+    times, cpu, changed, previous = [], [], 0, None
     for i in range(steps + 3):
         action = rng.uniform(low, high)
         c0 = time.process_time()
@@ -107,10 +107,17 @@ def _robosuite_step_times(steps: int, size: int, camera: bool) -> tuple[list[flo
             times.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)
         if camera:
-            assert obs["agentview_image"].shape == (size, size, 3)
+            image = obs["agentview_image"]
+            assert image.shape == (size, size, 3)
+            changed += previous is not None and not np.array_equal(image, previous)
+            previous = image.copy()
         if done:
             env.reset()
     env.close()
+    # A fast but stale camera would flatter robosuite's figure (one run measured 0.5 ms per camera
+    # obs against its usual ~40 ms, once): the arm moves, so most frames must differ.
+    if camera and changed < steps // 2:
+        raise RuntimeError(f"robosuite's camera image changed in {changed} of {steps + 2} steps")
     return times, cpu
 
 
