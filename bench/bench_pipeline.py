@@ -4,10 +4,13 @@
   reach demonstrations on random designs (Algorithm 1: a new design every attempt) at 150², with 1
   and with 2 workers, successes per minute from its summary (pool start-up included), of the code
   as it is (the fixes of docs/performance.md are in the package).
-- **Evaluation** (≥ 0.85×). ``optimize.evaluate`` of a PRISM policy (``mode="onboard"``, 8 envs
-  stepped together, batched inference, one torch thread as the evaluator sets it) against the
-  same envs, seeds and episode lengths stepped alone with random actions: episodes per second. The
-  policy is trained here for a few steps on a few demonstrations (its quality does not matter)
+- **Evaluation** (≥ 0.85×). ``optimize.evaluate`` of a PRISM policy (``mode="onboard"``,
+  ``--eval-envs`` envs stepped together, batched inference, one torch thread as the evaluator sets
+  it) at each of ``--precisions`` against the same envs, seeds and episode lengths stepped alone
+  with random actions: episodes per second, in ``--eval-repeats`` alternated rounds (wall and CPU
+  ratios within a round, median over rounds). It also splits the evaluator's time into
+  ``Policy.act`` and the rest, and prints the cap that ``act`` and the env step timed alone allow.
+  The policy is trained here for a few steps on a few demonstrations (its quality does not matter)
   unless ``--policy`` names one.
 - **Training** (≥ 0.90). Read from ``bench/results/bench_prism_pipeline.json``, written by
   ``python bench/bench_prism_pipeline.py --json bench/results/bench_prism_pipeline.json``
@@ -18,7 +21,8 @@
 
 Every measurement runs in a child process of its own, so its peak RSS is its own.
 
-    python bench/bench_pipeline.py [--episodes 32] [--repeats 1] [--eval-episodes 8]
+    python bench/bench_pipeline.py [--episodes 32] [--repeats 1] [--eval-episodes 8] [--eval-envs 8]
+        [--eval-repeats 3] [--precisions float32 bfloat16] [--only collection|evaluation|memory]
 
 Writes ``bench/results/bench_pipeline.json``; docs/performance.md holds the latest table.
 """
