@@ -177,9 +177,9 @@ def evaluate(
         backend: ``process`` (a local process pool, or this process when ``workers == 1``) or
             ``ray`` (one Ray task per chunk of seeds; joins the cluster of ``RAY_ADDRESS`` or starts
             a local Ray). Results do not depend on it.
-        precision: ``float32`` or ``bfloat16`` image convolutions (``prism.Policy``): bfloat16 is
-            2.5–2.8× faster on CPUs with native bfloat16 and changes individual episodes, not the
-            success rate beyond the noise (docs/performance.md, "Evaluation").
+        precision: ``float32`` or ``bfloat16`` image convolutions (``prism.Policy``): bfloat16
+            convolutions are ~2× faster on CPUs with native bfloat16 and change individual
+            episodes, not the success rate beyond the noise (docs/prism.md, "Precision").
     """
     if task not in morphgym.TASKS:
         raise EvaluationError(f"unknown task {task!r}; valid tasks are {list(morphgym.TASKS)}")
