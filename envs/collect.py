@@ -30,6 +30,7 @@ from tqdm import tqdm
 
 from morphgym import constants as C
 from morphgym.dataset import (
+    FORMAT_VERSION,
     Episode,
     keep_first,
     read_shard_attrs,
@@ -270,6 +271,13 @@ def collect(cfg: CollectConfig) -> dict[str, Any]:
     """Runs (or resumes) a collection; returns the summary that is also written to summary.json."""
     _check_folder(cfg)
     done = {int(read_shard_attrs(p)["unit"]): read_shard_attrs(p) for p in shard_paths(cfg.out)}
+    versions = sorted({attrs.get("format_version") for attrs in done.values()} - {FORMAT_VERSION})
+    if versions:
+        raise EnvConfigError(
+            f"{cfg.out} holds shards of dataset format_version {versions}; this morphgym writes "
+            f"version {FORMAT_VERSION} (docs/dataset.md: version 2 added obs/privileged/ee_cmd). "
+            "Collect into another --out, or delete the folder to collect it again."
+        )
     _forget_trimmed(cfg, done)
     max_units = -(-cfg.attempt_limit // cfg.unit_size)
     if done:

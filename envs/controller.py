@@ -72,6 +72,9 @@ class IKController:
             ),
         ]
         self.q_cmd = np.zeros(7)  # commanded arm joints [rad]
+        # A second configuration for forward kinematics only, so that reading the anchor pose for
+        # the observation leaves ``self.configuration`` (and what the experts read from it) alone.
+        self._fk = mink.Configuration(model)
 
     def _ik_qpos(self, qpos: np.ndarray, arm: np.ndarray) -> np.ndarray:
         """A full qpos for the IK model: ``arm`` for the arm, the rest clipped into its limits."""
@@ -96,6 +99,15 @@ class IKController:
     def commanded_ee_pose(self) -> mink.SE3:
         """World pose of site ``ee`` in the commanded configuration (as of the last update)."""
         return self.configuration.get_transform_frame_to_world("ee", "site")
+
+    def anchor_ee_pose(self, data: mujoco.MjData) -> mink.SE3:
+        """World pose of site ``ee`` in the configuration the next :meth:`step` anchors on.
+
+        That is the pose of ``q_cmd`` (the clipped command the servos hold), computed exactly as
+        :meth:`step` computes its anchor, without touching :attr:`configuration`.
+        """
+        self._fk.update(self._ik_qpos(data.qpos, self.q_cmd))
+        return self._fk.get_transform_frame_to_world("ee", "site")
 
     def _solve(self, iterations: int, dt: float) -> None:
         tasks = [self.ee_task, self.posture_task]

@@ -14,7 +14,7 @@ import numpy as np
 from morphgym.env import PRIVILEGED_KEYS
 
 FORMAT = "morphgym-dataset"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: privileged ee_cmd
 SHARD_PREFIX = "shard-"
 SHARD_SUFFIX = ".hdf5"
 

@@ -19,7 +19,15 @@ from morphgym.scene import Scene
 from morphgym.spatial import shorten_rotation, yaw_quat
 from morphgym.tasks import TASK_CLASSES
 
-PRIVILEGED_KEYS: tuple[str, ...] = ("joints", "ee", "ee_goal", "object", "contact", "cabinet")
+PRIVILEGED_KEYS: tuple[str, ...] = (
+    "joints",
+    "ee",
+    "ee_goal",
+    "object",
+    "contact",
+    "cabinet",
+    "ee_cmd",
+)
 PRIVILEGED_SIZES: dict[str, int] = {
     "joints": 8,
     "ee": 9,
@@ -27,6 +35,7 @@ PRIVILEGED_SIZES: dict[str, int] = {
     "object": 7,
     "contact": 2,
     "cabinet": 2,
+    "ee_cmd": 7,
 }
 ACTION_LOW = np.array([-C.MAX_TRANSLATION_STEP] * 3 + [-1.0] * 4 + [0.0], dtype=np.float32)
 ACTION_HIGH = np.array([C.MAX_TRANSLATION_STEP] * 3 + [1.0] * 4 + [1.0], dtype=np.float32)
@@ -58,7 +67,9 @@ class MorphEnv(gym.Env):
     simulator's ground truth: ``joints`` (8: arm joints [rad], gripper aperture [m]), ``ee`` (9:
     position, quat wxyz, two finger positions [m]), ``ee_goal`` (7: the task's target ee pose),
     ``object`` (7: position, quat wxyz), ``contact`` (2: finger–object contact flag, ee–object
-    distance [m]), ``cabinet`` (2: door opening of the left and right cabinet [rad], 0 closed).
+    distance [m]), ``cabinet`` (2: door opening of the left and right cabinet [rad], 0 closed),
+    ``ee_cmd`` (7: the commanded ee pose that the next action displaces, xyz [m], quat wxyz; it
+    leads the measured ``ee`` under load; dataset format 2, docs/dataset.md).
 
     **Action** (Box (8,)): ``dx, dy, dz`` ee displacement in the world frame, each within ±0.04 m;
     a delta-rotation quaternion ``qw, qx, qy, qz`` (normalised here, a zero vector is no rotation;
@@ -327,6 +338,7 @@ class MorphEnv(gym.Env):
         fingers = d.qpos[s.finger_qpos]
         obj = s.object_pose(d)
         ee = s.ee_pos(d)
+        anchor = self.controller.anchor_ee_pose(d)  # what the next action's displacement moves
         values = {
             "joints": np.concatenate([d.qpos[s.arm_qpos], [fingers.sum()]]),
             "ee": np.concatenate([ee, s.ee_quat(d), fingers]),
@@ -334,6 +346,7 @@ class MorphEnv(gym.Env):
             "object": obj,
             "contact": np.array([float(s.finger_contact(d)), float(np.linalg.norm(ee - obj[:3]))]),
             "cabinet": d.qpos[s.door_qpos],
+            "ee_cmd": np.concatenate([anchor.translation(), anchor.rotation().wxyz]),
         }
         return {k: np.asarray(v, dtype=np.float32) for k, v in values.items()}
 

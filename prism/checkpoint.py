@@ -18,6 +18,7 @@ import torch
 
 from prism.config import PRISMConfig
 from prism.errors import CheckpointError, ConfigError
+from prism.schema import DATASET_FORMAT_VERSION, PRIVILEGED_DIM
 from prism.stats import Statistics
 
 CHECKPOINT_FORMAT = "prism-checkpoint"
@@ -95,13 +96,22 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         )
     try:
         config = PRISMConfig.from_dict(json.loads(payload["config"]))
-        stats = Statistics.from_dict(json.loads(payload["stats"]))
-        return Checkpoint(
+        raw = json.loads(payload["stats"])
+        width = len(raw.get("privileged_mean", ()))
+        if width != PRIVILEGED_DIM:
+            raise CheckpointError(
+                f"{path}: trained on {width} privileged numbers per step, this prism reads "
+                f"{PRIVILEGED_DIM} (dataset format {DATASET_FORMAT_VERSION}; format 1 had 35, "
+                "format 2 added obs/privileged/ee_cmd): train the policy again on data collected now"
+            )
+        stats = Statistics.from_dict(raw)
+        checkpoint = Checkpoint(
             step=int(payload["step"]),
             config=config,
             stats=stats,
             model=payload["model"],
             optimizer=payload["optimizer"],
         )
-    except (KeyError, TypeError, json.JSONDecodeError, ConfigError) as err:
+    except (KeyError, TypeError, AttributeError, json.JSONDecodeError, ConfigError) as err:
         raise CheckpointError(f"{path}: malformed prism checkpoint: {err!r}") from err
+    return checkpoint

@@ -94,7 +94,8 @@ def _check_root(f: h5py.File, path: Path) -> int:
     if version != DATASET_FORMAT_VERSION:
         raise DatasetError(
             f"{path}: format_version {version!r} is not supported; this reader reads version "
-            f"{DATASET_FORMAT_VERSION}"
+            f"{DATASET_FORMAT_VERSION} (docs/dataset.md; version 2 added obs/privileged/ee_cmd): "
+            "collect the data again with this morphgym"
         )
     size = _attribute(f, "image_size")
     if not isinstance(size, int) or size < 1:

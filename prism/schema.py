@@ -14,7 +14,7 @@ from prism.errors import ObservationError
 DATASET_FORMAT = "morphgym-dataset"
 """Value of the `format` root attribute of every dataset file."""
 
-DATASET_FORMAT_VERSION = 1
+DATASET_FORMAT_VERSION = 2  # 2: privileged ee_cmd
 """The only `format_version` this reader understands."""
 
 TASKS = ("reach", "pick", "place", "close")
@@ -27,10 +27,11 @@ PRIVILEGED_KEYS: dict[str, int] = {
     "object": 7,  # object position [m], quat wxyz
     "contact": 2,  # finger–object contact flag, ee–object distance [m]
     "cabinet": 2,  # door opening of the left and right cabinet [rad]
+    "ee_cmd": 7,  # commanded ee pose the next action moves (IK anchor): xyz [m], quat wxyz
 }
 """Privileged keys in the order they are flattened, with their widths."""
 
-PRIVILEGED_DIM = sum(PRIVILEGED_KEYS.values())  # 35
+PRIVILEGED_DIM = sum(PRIVILEGED_KEYS.values())  # 42
 GOAL_DIM = 7  # reach goal pose: xyz [m], quat wxyz; zeros for other tasks
 TASK_DIM = len(TASKS)
 MORPH_DIM = 7  # link deltas [m], torso … gripper
@@ -56,7 +57,7 @@ def flatten_privileged(privileged: Mapping[str, np.ndarray]) -> np.ndarray:
         privileged: arrays `(..., width)` by key, as in the env's `privileged` observation.
 
     Returns:
-        `(..., 35)` float32.
+        `(..., 42)` float32.
     """
     missing = [k for k in PRIVILEGED_KEYS if k not in privileged]
     if missing:

@@ -41,9 +41,9 @@ class Statistics:
     num_samples: int
     """Number of samples the statistics were computed from."""
     privileged_mean: tuple[float, ...]
-    """(35,) mean of the flattened privileged state."""
+    """(42,) mean of the flattened privileged state."""
     privileged_std: tuple[float, ...]
-    """(35,) standard deviation of the flattened privileged state."""
+    """(42,) standard deviation of the flattened privileged state."""
     morph_mean: tuple[float, ...]
     """(7,) mean of the link deltas [m]."""
     morph_std: tuple[float, ...]
@@ -141,7 +141,7 @@ class Normalizer(torch.nn.Module):
         return (x - self.get_buffer(name + "_mean")) / self.get_buffer(name + "_std")
 
     def privileged(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, 35) → standardised (B, 35)."""
+        """(B, 42) → standardised (B, 42)."""
         return self._standardise("privileged", x)
 
     def morph(self, x: torch.Tensor) -> torch.Tensor:

@@ -18,7 +18,15 @@ from morphgym.dataset import FORMAT_VERSION, episode_seeds, shard_paths
 
 SIZE = 24  # tiny images keep collection fast
 
-PRIVILEGED = {"joints": 8, "ee": 9, "ee_goal": 7, "object": 7, "contact": 2, "cabinet": 2}
+PRIVILEGED = {
+    "joints": 8,
+    "ee": 9,
+    "ee_goal": 7,
+    "object": 7,
+    "contact": 2,
+    "cabinet": 2,
+    "ee_cmd": 7,
+}
 
 
 def small(out, **kwargs):
@@ -108,6 +116,17 @@ def test_settings_mismatch_is_refused(tmp_path):
     collect(small(tmp_path, episodes=1))
     with pytest.raises(ValueError, match="holds a dataset collected with"):
         collect(small(tmp_path, episodes=1, seed=100))
+
+
+def test_folder_of_an_older_format_is_refused(tmp_path):
+    """Resuming into a folder whose shards are of dataset format 1 (no ee_cmd) names the version
+    and what to do, instead of mixing formats."""
+    collect(small(tmp_path, episodes=1))
+    shard = shard_paths(tmp_path)[0]
+    with h5py.File(shard, "a") as f:
+        f.attrs["format_version"] = 1
+    with pytest.raises(ValueError, match=r"format_version \[1\].*writes version 2.*another --out"):
+        collect(small(tmp_path, episodes=2))
 
 
 def test_bad_morph_spec():

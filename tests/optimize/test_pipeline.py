@@ -19,7 +19,7 @@ def test_collect_train_evaluate(tmp_path):
     dataset = PrismDataset(data)
     assert dataset.num_episodes == 2
     sample = dataset[0]
-    assert sample["image"].shape == (32, 32, 3) and sample["privileged"].shape[-1] == 35
+    assert sample["image"].shape == (32, 32, 3) and sample["privileged"].shape[-1] == 42
     run = tmp_path / "run"
     cfg = PRISMConfig(out=run, steps=4, batch_size=8, device="cpu", num_workers=0, progress=False)
     Trainer(cfg).fit(dataset)

@@ -16,7 +16,15 @@ import numpy as np
 
 # Written from docs/dataset.md, not imported from prism.schema: the reader is tested against the page.
 TASKS = ("reach", "pick", "place", "close")
-PRIVILEGED_WIDTHS = {"joints": 8, "ee": 9, "ee_goal": 7, "object": 7, "contact": 2, "cabinet": 2}
+PRIVILEGED_WIDTHS = {
+    "joints": 8,
+    "ee": 9,
+    "ee_goal": 7,
+    "object": 7,
+    "contact": 2,
+    "cabinet": 2,
+    "ee_cmd": 7,
+}
 MORPH_LOW = np.array([-0.3, 0.0, -0.05, -0.05, -0.2, 0.0, -0.05])
 MORPH_HIGH = np.array([0.3, 0.3, 0.4, 0.3, 0.3, 0.2, 0.2])
 
@@ -103,7 +111,7 @@ def write_shard(
     tmp = path.with_name(path.name + ".tmp")
     with h5py.File(tmp, "w") as f:
         f.attrs["format"] = "morphgym-dataset"
-        f.attrs["format_version"] = 1
+        f.attrs["format_version"] = 2
         f.attrs["env_id"] = "MorphPick-v0"
         f.attrs["image_size"] = image_size
         data = f.create_group("data")

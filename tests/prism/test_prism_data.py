@@ -32,7 +32,7 @@ def test_sample_matches_the_file(dataset_dir: Path) -> None:
         np.testing.assert_array_equal(sample["morph"], episode["obs/morph"][3])
         privileged = np.concatenate([episode[f"obs/privileged/{k}"][3] for k in PRIVILEGED_KEYS])
     np.testing.assert_array_equal(sample["privileged"], privileged)
-    assert sample["privileged"].shape == (35,) and sample["image"].dtype == np.uint8
+    assert sample["privileged"].shape == (42,) and sample["image"].dtype == np.uint8
 
 
 def test_batch_indexing_equals_single_indexing(dataset_dir: Path) -> None:
@@ -152,11 +152,11 @@ def test_foreign_format(tmp_path: Path) -> None:
 
 
 def test_unsupported_version(tmp_path: Path) -> None:
-    """format_version 2 is refused, naming the supported version."""
+    """format_version 1 (before ee_cmd) is refused, naming the supported version."""
     path = _edit(
-        write_shard(tmp_path / "s.hdf5"), lambda f: f.attrs.__setitem__("format_version", 2)
+        write_shard(tmp_path / "s.hdf5"), lambda f: f.attrs.__setitem__("format_version", 1)
     )
-    with pytest.raises(DatasetError, match=r"format_version 2 is not supported.*version 1"):
+    with pytest.raises(DatasetError, match=r"format_version 1 is not supported.*version 2"):
         PrismDataset(path)
 
 

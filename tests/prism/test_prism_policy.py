@@ -36,7 +36,7 @@ def test_embeddings_are_unit_vectors_for_any_image_size(policy: Policy, size: in
     batch.update(
         {
             k: torch.zeros(2, w)
-            for k, w in [("goal", 7), ("task", 4), ("morph", 7), ("privileged", 35)]
+            for k, w in [("goal", 7), ("task", 4), ("morph", 7), ("privileged", 42)]
         }
     )
     inputs = model.prepare(batch)

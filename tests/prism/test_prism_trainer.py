@@ -256,6 +256,21 @@ def test_newer_checkpoint_version(dataset_dir: Path, make_config: MakeConfig) ->
         load_policy(cfg.out / "v2.pt")
 
 
+def test_checkpoint_of_dataset_format_1_is_named(
+    dataset_dir: Path, make_config: MakeConfig
+) -> None:
+    """A policy trained on 35 privileged numbers (dataset format 1, before ee_cmd) is refused with
+    what to do, not with a shape mismatch."""
+    cfg = make_config(steps=1)
+    Trainer(cfg).fit(dataset_dir)
+    payload = torch.load(cfg.out / "checkpoint.pt", weights_only=True)
+    stats = json.loads(payload["stats"])
+    stats["privileged_mean"], stats["privileged_std"] = [0.0] * 35, [1.0] * 35
+    torch.save({**payload, "stats": json.dumps(stats)}, cfg.out / "old.pt")
+    with pytest.raises(CheckpointError, match=r"trained on 35 privileged numbers.*reads 42"):
+        load_policy(cfg.out / "old.pt")
+
+
 def test_image_size_must_match_the_resumed_run(
     dataset_dir: Path, tmp_path: Path, make_config: MakeConfig
 ) -> None:
