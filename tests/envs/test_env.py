@@ -64,6 +64,21 @@ def test_privileged_is_ground_truth(task):
     assert obs["task"].argmax() == morphgym.TASKS.index(task)
 
 
+def test_ee_cmd_is_the_pose_the_action_displaces():
+    """`ee_cmd` moves by each action's displacement (the command), while the measured hand lags it:
+    the hidden state that made π_P stall on close (docs/architecture.md)."""
+    env = make("reach")
+    obs, _ = env.reset(seed=0)
+    action = np.array([0.02, 0, 0, 1, 0, 0, 0, 1], dtype=np.float32)
+    for _ in range(5):
+        before = obs["privileged"]["ee_cmd"].copy()
+        obs, *_ = env.step(action)
+        after, ee = obs["privileged"]["ee_cmd"], obs["privileged"]["ee"]
+        np.testing.assert_allclose(after[:3] - before[:3], action[:3], atol=1.5e-3)
+        assert np.linalg.norm(after[3:]) == pytest.approx(1.0, abs=1e-5)
+    assert np.linalg.norm(after[:3] - ee[:3]) > 3e-3  # the hand is behind its command
+
+
 def test_place_starts_holding_and_contact_flag():
     """Place starts with the fingers on the object, and the contact flag says so."""
     obs, _ = make("place").reset(seed=0)
