@@ -19,15 +19,6 @@ from morphgym.scene import Scene
 from morphgym.spatial import shorten_rotation, yaw_quat
 from morphgym.tasks import TASK_CLASSES
 
-PRIVILEGED_KEYS: tuple[str, ...] = (
-    "joints",
-    "ee",
-    "ee_goal",
-    "object",
-    "contact",
-    "cabinet",
-    "ee_cmd",
-)
 PRIVILEGED_SIZES: dict[str, int] = {
     "joints": 8,
     "ee": 9,
@@ -37,6 +28,8 @@ PRIVILEGED_SIZES: dict[str, int] = {
     "cabinet": 2,
     "ee_cmd": 7,
 }
+# The order of the observation and of the datasets.
+PRIVILEGED_KEYS: tuple[str, ...] = tuple(PRIVILEGED_SIZES)
 ACTION_LOW = np.array([-C.MAX_TRANSLATION_STEP] * 3 + [-1.0] * 4 + [0.0], dtype=np.float32)
 ACTION_HIGH = np.array([C.MAX_TRANSLATION_STEP] * 3 + [1.0] * 4 + [1.0], dtype=np.float32)
 IMAGE_SIZE_RANGE = (16, 1024)  # [px]
