@@ -43,6 +43,10 @@ from morphgym.experts import make_expert
 from morphgym.mjcf import TASKS, build_model, mjcf_sha1
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
+from morphgym.spatial import axis_angle_quat, quat_mul
+
+NOISE_FIELDS = ("noise_xyz", "noise_rot", "kick_prob")
+KICK_SCALE = 4.0  # a kick is this many times the step noise
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,6 +71,15 @@ class CollectConfig:
         int, tyro.conf.arg(help="give up after this many attempts (0: 20 x episodes)")
     ] = 0
     video: Annotated[int, tyro.conf.arg(help="save this many episodes as mp4")] = 0
+    noise_xyz: Annotated[
+        float, tyro.conf.arg(help="DART: std of the noise added to each executed dx, dy, dz [m]")
+    ] = 0.0
+    noise_rot: Annotated[
+        float, tyro.conf.arg(help="DART: std of the executed rotation's noise per axis [rad]")
+    ] = 0.0
+    kick_prob: Annotated[
+        float, tyro.conf.arg(help="DART: chance per step of a kick of 4 x the noise instead")
+    ] = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))  # a str from Python callers, too
@@ -77,6 +90,11 @@ class CollectConfig:
                 raise EnvConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.max_attempts < 0 or self.video < 0:
             raise EnvConfigError("max_attempts and video must be >= 0")
+        for name in NOISE_FIELDS:
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0) or (name == "kick_prob" and value > 1):
+                bound = "in [0, 1]" if name == "kick_prob" else ">= 0"
+                raise EnvConfigError(f"{name} must be {bound}, got {value}")
         parse_morph(self.morph)  # fail early on a bad design
 
     @property
@@ -84,8 +102,11 @@ class CollectConfig:
         return self.max_attempts or 20 * self.episodes
 
     def dataset_key(self) -> dict[str, Any]:
-        """The settings that define the episodes; a rerun into the same folder must match."""
-        return {k: getattr(self, k) for k in ("task", "morph", "seed", "image_size", "unit_size")}
+        """The settings that define the episodes; a rerun into the same folder must match.
+
+        The noise settings join only when set, so that a noise-free folder keeps its key."""
+        key = {k: getattr(self, k) for k in ("task", "morph", "seed", "image_size", "unit_size")}
+        return key | {k: getattr(self, k) for k in NOISE_FIELDS if getattr(self, k)}
 
 
 def parse_morph(spec: str) -> Morphology | str:
@@ -115,16 +136,44 @@ def _env_and_expert(task: str, morph: str, image_size: int) -> tuple[gym.Env, An
     return _ENVS[key]
 
 
-def run_episode(env: gym.Env, expert: Any, seed: int) -> tuple[Episode, dict[str, Any]]:
-    """One expert episode from ``env.reset(seed=seed)``; returns the recording and the last info."""
+def noisy_action(
+    action: np.ndarray, rng: np.random.Generator, noise: dict[str, float]
+) -> np.ndarray:
+    """DART (Laskey et al. 2017): the expert's ``action`` (8,) with Gaussian noise on the executed
+    displacement (std ``noise_xyz`` [m] per axis) and rotation (a rotation vector of std
+    ``noise_rot`` [rad] per axis, applied after the expert's); with probability ``kick_prob`` the
+    noise of the step is ``KICK_SCALE`` times larger. The finger command is left as it is."""
+    scale = KICK_SCALE if rng.random() < noise.get("kick_prob", 0.0) else 1.0
+    out = np.array(action, dtype=np.float64)
+    out[:3] += rng.normal(0.0, scale * noise.get("noise_xyz", 0.0), 3)
+    rotvec = rng.normal(0.0, scale * noise.get("noise_rot", 0.0), 3)
+    angle = float(np.linalg.norm(rotvec))
+    if angle > 0:
+        out[3:7] = quat_mul(axis_angle_quat(rotvec / angle, angle), out[3:7])
+    return out.astype(np.float32)
+
+
+def run_episode(
+    env: gym.Env, expert: Any, seed: int, noise: dict[str, float] | None = None
+) -> tuple[Episode, dict[str, Any]]:
+    """One expert episode from ``env.reset(seed=seed)``; returns the recording and the last info.
+
+    With ``noise`` (DART) the env executes :func:`noisy_action` of the expert's action, seeded by
+    the episode seed, while the episode records the clean expert action as the label and the
+    executed one in ``executed_actions``.
+    """
     obs, info = env.reset(seed=seed)
     expert.reset(obs, info)
     u = env.unwrapped
     episode = Episode(u.task_name, seed, u.morph.to_array(), mjcf_sha1(u.morph, u.task_name))
+    rng = np.random.default_rng([seed, 0xDA27])
+    if noise:
+        episode.source = "expert+noise"
     while True:
         action = expert.act(obs)
-        episode.add(obs, action, u.data.qpos, u.data.qvel)
-        obs, _, terminated, truncated, info = env.step(action)
+        executed = noisy_action(action, rng, noise) if noise else action
+        episode.add(obs, action, u.data.qpos, u.data.qvel, executed if noise else None)
+        obs, _, terminated, truncated, info = env.step(executed)
         if terminated or truncated:
             break
     episode.success = bool(info["is_success"])
@@ -137,7 +186,8 @@ def run_unit(cfg_key: dict[str, Any], unit: int, out: str) -> dict[str, Any]:
     first = cfg_key["seed"] + unit * cfg_key["unit_size"]
     kept, attempts, steps, t0 = [], [], 0, time.perf_counter()
     for seed in range(first, first + cfg_key["unit_size"]):
-        episode, info = run_episode(env, expert, seed)
+        noise = {k: cfg_key[k] for k in NOISE_FIELDS if cfg_key.get(k)}
+        episode, info = run_episode(env, expert, seed, noise or None)
         steps += len(episode)
         reason = None if episode.success else (expert.result.failure or "timeout")
         if info.get("sim_unstable"):

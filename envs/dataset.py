@@ -17,6 +17,8 @@ FORMAT = "morphgym-dataset"
 FORMAT_VERSION = 2  # 2: privileged ee_cmd
 SHARD_PREFIX = "shard-"
 SHARD_SUFFIX = ".hdf5"
+#: How an episode was made (episode attribute ``source``).
+SOURCES = ("expert", "expert+noise", "policy+expert-labels")
 
 
 class Episode:
@@ -32,11 +34,20 @@ class Episode:
         self.actions: list[np.ndarray] = []
         self.qpos: list[np.ndarray] = []
         self.qvel: list[np.ndarray] = []
+        self.executed: list[np.ndarray] = []
         self.success = False
+        self.source = "expert"  # how the episode was made: SOURCES
 
     def add(
-        self, obs: dict[str, Any], action: np.ndarray, qpos: np.ndarray, qvel: np.ndarray
+        self,
+        obs: dict[str, Any],
+        action: np.ndarray,
+        qpos: np.ndarray,
+        qvel: np.ndarray,
+        executed: np.ndarray | None = None,
     ) -> None:
+        """One step: the observation before the action, the action (the label), the state, and
+        the action the env executed when it differs from the label (DART, policy rollouts)."""
         self.images.append(obs["image"])
         self.goal.append(obs["goal"])
         self.task_onehot.append(obs["task"])
@@ -46,6 +57,8 @@ class Episode:
         self.actions.append(np.asarray(action, dtype=np.float32))
         self.qpos.append(qpos.copy())
         self.qvel.append(qvel.copy())
+        if executed is not None:
+            self.executed.append(np.asarray(executed, dtype=np.float32))
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -92,12 +105,15 @@ def write_shard(
             g.create_dataset("actions", data=np.stack(ep.actions).astype(np.float32))
             g.create_dataset("qpos", data=np.stack(ep.qpos).astype(np.float64))
             g.create_dataset("qvel", data=np.stack(ep.qvel).astype(np.float64))
+            if ep.executed:
+                g.create_dataset("executed_actions", data=np.stack(ep.executed))
             g.attrs["task"] = ep.task
             g.attrs["morph"] = np.asarray(ep.morph, dtype=np.float64)
             g.attrs["seed"] = int(ep.seed)
             g.attrs["success"] = bool(ep.success)
             g.attrs["num_steps"] = len(ep)
             g.attrs["mjcf_sha1"] = ep.mjcf_sha1
+            g.attrs["source"] = ep.source
     os.replace(tmp, path)
 
 

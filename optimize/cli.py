@@ -15,6 +15,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "demo": ("morphgym.demo", "main", "render designs from both cameras and step every env"),
     "collect": ("morphgym.collect", "main", "collect expert demonstrations across designs"),
     "train": ("prism.cli", "train_main", "train a PRISM policy on a collected dataset"),
+    "dagger": ("optimize.dagger", "main", "DAgger rounds: roll out a policy, relabel, retrain"),
     "optimize": ("optimize.search", "main", "search link lengths with the policy as surrogate"),
     "inspect": (
         "morphgym.inspection",

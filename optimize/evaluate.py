@@ -53,10 +53,23 @@ class EvalResult:
     seeds: tuple[int, ...]
     successes: tuple[bool, ...]
     steps: tuple[int, ...]
+    final: tuple[dict[str, float], ...] = ()
+    """Per episode, the task's named terms at its last step (reach: ``goal_distance`` [m],
+    ``goal_angle`` [rad]; pick: ``object_lift`` [m]; …): *why* an episode failed."""
+    smallest: tuple[dict[str, float], ...] = ()
+    """Per episode, the smallest value each term took over the episode."""
 
     @property
     def success_rate(self) -> float:
         return float(np.mean(self.successes)) if self.successes else 0.0
+
+    def diagnostics(self) -> dict[str, dict[str, float]]:
+        """Median over the episodes of each term, final and smallest: ``{"final": {...}, ...}``."""
+        out: dict[str, dict[str, float]] = {}
+        for name, rows in (("final", self.final), ("smallest", self.smallest)):
+            keys = sorted({k for row in rows for k in row})
+            out[name] = {k: float(np.median([r[k] for r in rows if k in r])) for k in keys}
+        return out
 
     @property
     def interval(self) -> tuple[float, float]:
@@ -67,6 +80,7 @@ class EvalResult:
         return dataclasses.asdict(self) | {
             "success_rate": self.success_rate,
             "interval": list(self.interval),
+            "diagnostics": self.diagnostics(),
         }
 
 
@@ -79,8 +93,12 @@ def _run_batch(
     image_size: int,
     envs_per_worker: int,
     precision: str = "float32",
-) -> list[tuple[int, bool, int]]:
-    """Episodes ``seeds`` on ``envs_per_worker`` envs stepped together; (seed, success, steps)."""
+) -> list[tuple[int, bool, int, dict[str, float], dict[str, float]]]:
+    """Episodes ``seeds`` on ``envs_per_worker`` envs stepped together.
+
+    Returns:
+        Per episode ``(seed, success, steps, final terms, smallest terms)``.
+    """
     policy = None
     if mode != "expert":
         import torch
@@ -101,7 +119,7 @@ def _run_batch(
     envs = vec.envs
     experts = [morphgym.make_expert(e) for e in envs] if mode == "expert" else None
     queue = list(seeds)
-    out: list[tuple[int, bool, int]] = []
+    out: list[tuple[int, bool, int, dict[str, float], dict[str, float]]] = []
     slots: list[dict[str, Any] | None] = [None] * n
     for i in range(n):
         slots[i] = _start(envs[i], experts[i] if experts else None, queue.pop(0))
@@ -117,8 +135,13 @@ def _run_batch(
             assert slot is not None
             obs, _, terminated, truncated, info = envs[i].step(action)
             slot["obs"], slot["steps"] = obs, slot["steps"] + 1
+            terms = {k: float(v) for k, v in info.get("terms", {}).items()}
+            smallest = slot["smallest"]
+            for k, v in terms.items():
+                smallest[k] = min(v, smallest.get(k, v))
             if terminated or truncated:
-                out.append((slot["seed"], bool(info["is_success"]), slot["steps"]))
+                row = (slot["seed"], bool(info["is_success"]), slot["steps"], terms, smallest)
+                out.append(row)
                 slots[i] = (
                     _start(envs[i], experts[i] if experts else None, queue.pop(0))
                     if queue
@@ -135,7 +158,7 @@ def _start(env: Any, expert: Any, seed: int) -> dict[str, Any]:
     obs, info = env.reset(seed=seed)
     if expert is not None:
         expert.reset(obs, info)
-    return {"obs": obs, "seed": seed, "steps": 0}
+    return {"obs": obs, "seed": seed, "steps": 0, "smallest": {}}
 
 
 def _stack(observations: list[dict[str, Any]]) -> dict[str, Any]:
@@ -219,7 +242,7 @@ def evaluate(
         with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
             futures = [pool.submit(_run_batch, *call) for call in calls]
             rows = [r for f in futures for r in f.result()]
-    rows.sort()
+    rows.sort(key=lambda r: r[0])
     return EvalResult(
         task=task,
         morph=design,
@@ -227,4 +250,6 @@ def evaluate(
         seeds=tuple(r[0] for r in rows),
         successes=tuple(r[1] for r in rows),
         steps=tuple(r[2] for r in rows),
+        final=tuple(r[3] for r in rows),
+        smallest=tuple(r[4] for r in rows),
     )

@@ -14,11 +14,13 @@ from pathlib import Path
 from typing import Any, Literal, get_args
 
 from prism.errors import ConfigError
+from prism.schema import PRIVILEGED_KEYS
 
 Regime = Literal["prism", "two-stage", "onboard-bc", "privileged-bc"]
 ImageEncoderName = Literal["small", "wide", "keypoint"]
 AlignLossName = Literal["huber", "mse"]
 StopGradient = Literal["none", "onboard", "privileged"]
+AlignReduction = Literal["mean", "sum"]
 
 _DEVICE = re.compile(r"^(auto|cpu|mps|cuda(:\d+)?)$")
 
@@ -50,9 +52,20 @@ class ModelConfig:
     """Width of the unit morphology embedding z_M."""
     hidden_dim: int = 256
     """Width of the hidden layers of the MLPs (P, M, the goal/task branch of R, π)."""
+    state_head: tuple[str, ...] = ()
+    """Privileged keys (of `prism.schema.PRIVILEGED_KEYS`) that an auxiliary head reads back from
+    (z_R, z_M), standardised, e.g. `ee` (hand position, orientation, fingers); empty: no head. Beyond
+    the paper: it makes encoder R report where the hand is (docs/prism.md, "State head")."""
 
     def __post_init__(self) -> None:
         _check_choice("model.image_encoder", self.image_encoder, ImageEncoderName)
+        object.__setattr__(self, "state_head", tuple(self.state_head))
+        unknown = [k for k in self.state_head if k not in PRIVILEGED_KEYS]
+        if unknown or len(set(self.state_head)) != len(self.state_head):
+            raise ConfigError(
+                f"model.state_head={list(self.state_head)!r} must name distinct privileged keys "
+                f"of {list(PRIVILEGED_KEYS)}"
+            )
         for name in ("embed_dim", "morph_dim", "hidden_dim"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
@@ -116,6 +129,17 @@ class PRISMConfig:
     encoder learn to see the gripper's orientation (docs/prism.md)."""
     align_loss: AlignLossName = "huber"
     """Alignment loss: `huber` (paper) or `mse`."""
+    align_reduction: AlignReduction = "mean"
+    """How the alignment loss reduces over the embedding entries: `mean` (the library default,
+    ≈ ‖z_R − z_P‖² / 2D: with D = 64 almost no pull) or `sum` (≈ ‖z_R − z_P‖² / 2, the loss on the
+    embedding as one vector). The batch is always averaged."""
+    hold_weight: float = 1.0
+    """Sampling weight of the hold frames (action moves the hand < 1 mm and turns it < 1°) against
+    1 for the others; 1 samples uniformly (the paper). Below 1, the rare frames that carry the
+    approach and the rotation are drawn more often. Beyond the paper."""
+    weight_state: float = 0.0
+    """Weight of the state-head loss MSE(head(z_R, z_M), s[model.state_head]); needs a state head.
+    Beyond the paper."""
     huber_delta: float = 1.0
     """Threshold of the Huber loss."""
     stop_gradient: StopGradient = "none"
@@ -137,6 +161,9 @@ class PRISMConfig:
     """Steps between two lines of metrics.jsonl."""
     checkpoint_every: int = 500
     """Steps between two checkpoints (one is always written at the end); 0 = only at the end."""
+    init: Path | None = None
+    """Start from the weights of this run folder or checkpoint (fine-tuning, e.g. a DAgger round)
+    and keep its normalisation statistics; the network sizes must match."""
     resume: bool = False
     """Continue the run in `out` from its checkpoint; without it an existing run is an error."""
     progress: bool = True
@@ -144,9 +171,12 @@ class PRISMConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
+        if self.init is not None:
+            object.__setattr__(self, "init", Path(self.init))
         _check_choice("regime", self.regime, Regime)
         _check_choice("align_loss", self.align_loss, AlignLossName)
         _check_choice("stop_gradient", self.stop_gradient, StopGradient)
+        _check_choice("align_reduction", self.align_reduction, AlignReduction)
         if not _DEVICE.match(str(self.device)):
             raise ConfigError(
                 f"device={self.device!r} is not one of 'auto', 'cpu', 'cuda', 'cuda:N', 'mps'"
@@ -166,8 +196,10 @@ class PRISMConfig:
             "weight_align",
             "weight_bc_privileged",
             "weight_rotation",
+            "weight_state",
         ):
             _check_positive(name, getattr(self, name), allow_zero=True)
+        _check_positive("hold_weight", self.hold_weight)
         if self.regime == "prism" and (
             self.weight_bc_onboard + self.weight_align + self.weight_bc_privileged == 0
         ):
@@ -191,6 +223,11 @@ class PRISMConfig:
             raise ConfigError(
                 f"augment must be an AugmentConfig, got {type(self.augment).__name__}"
             )
+        if self.weight_state > 0 and not self.model.state_head:
+            raise ConfigError(
+                f"weight_state={self.weight_state} needs a state head: set model.state_head "
+                "(e.g. --model.state-head ee)"
+            )
 
     @property
     def stage_one_steps(self) -> int:
@@ -213,6 +250,7 @@ class PRISMConfig:
         """A JSON-serialisable dict (paths as strings)."""
         data = dataclasses.asdict(self)
         data["out"] = str(self.out)
+        data["init"] = None if self.init is None else str(self.init)
         return data
 
     @classmethod

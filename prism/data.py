@@ -22,9 +22,11 @@ import h5py
 import numpy as np
 import torch
 
-from prism.errors import DatasetError
+from prism.errors import ConfigError, DatasetError
 from prism.schema import (
     ACTION_DIM,
+    ACTION_QUAT,
+    ACTION_XYZ,
     DATASET_FORMAT,
     DATASET_FORMAT_VERSION,
     LOWDIM_WIDTHS,
@@ -45,6 +47,11 @@ _LOWDIM_PATHS = {
     "privileged": [f"obs/privileged/{key}" for key in PRIVILEGED_KEYS],
     "action": ["actions"],
 }
+
+
+RELABELLED = "policy+expert-labels"
+"""Episode `source` of DAgger rollouts: a policy drove, the expert labelled every state. Their
+labels hold whether or not the rollout succeeded, so `successful_only` keeps them."""
 
 
 def dataset_files(source: str | Path | Sequence[str | Path]) -> list[Path]:
@@ -139,7 +146,8 @@ class PrismDataset(torch.utils.data.Dataset):
         source: a dataset folder (every `*.hdf5` in it, sorted by name), one shard file, or a list.
         cache_images: read all images into memory now (for small sets; N·H·W·3 bytes).
         load_images: return images; `False` skips them (for `privileged-bc`).
-        successful_only: skip episodes whose `success` attribute is false.
+        successful_only: skip episodes whose `success` attribute is false, except DAgger's
+            relabelled rollouts (`source` = `policy+expert-labels`).
 
     Raises:
         DatasetError: a file or episode does not follow `docs/dataset.md`, the shards disagree on
@@ -175,7 +183,8 @@ class PrismDataset(torch.utils.data.Dataset):
                 self.image_size = size
                 for name in _episode_names(f, path):
                     group = f["data"][name]
-                    if successful_only and _attribute(group, "success") is False:
+                    relabelled = _attribute(group, "source") == RELABELLED
+                    if successful_only and not relabelled and _attribute(group, "success") is False:
                         continue
                     steps, arrays = _read_episode(group, f"{path}:/data/{name}", size)
                     if steps == 0:
@@ -265,6 +274,21 @@ class PrismDataset(torch.utils.data.Dataset):
         return state
 
 
+HOLD_MOTION = 1e-3  # [m]: an action that moves the hand less than this and turns it
+HOLD_TURN = np.deg2rad(1.0)  # [rad] less than this is a hold frame (see `hold_frames`)
+
+
+def hold_frames(actions: np.ndarray) -> np.ndarray:
+    """(N,) bool: the frames whose action (N, 8) moves the ee < 1 mm and turns it < 1°.
+
+    In reach demonstrations they are ~68 % of the frames: the 20-step hold at the goal.
+    """
+    motion = np.linalg.norm(actions[:, ACTION_XYZ], axis=-1)
+    w = np.clip(np.abs(actions[:, ACTION_QUAT.start]), 0.0, 1.0)
+    turn = 2.0 * np.arccos(w)
+    return (motion < HOLD_MOTION) & (turn < HOLD_TURN)
+
+
 class StepBatchSampler(torch.utils.data.Sampler[np.ndarray]):
     """Sample indices of training steps `start … stop − 1`.
 
@@ -278,11 +302,30 @@ class StepBatchSampler(torch.utils.data.Sampler[np.ndarray]):
         seed: seed of the permutations.
         start: first step.
         stop: one past the last step.
+        weights: optional (N,) sampling weights; then step k draws its B indices with replacement,
+            with probabilities ∝ weights, from a generator seeded by (seed, k) instead.
     """
 
-    def __init__(self, num_samples: int, batch_size: int, seed: int, start: int, stop: int) -> None:
+    def __init__(
+        self,
+        num_samples: int,
+        batch_size: int,
+        seed: int,
+        start: int,
+        stop: int,
+        weights: np.ndarray | None = None,
+    ) -> None:
         self.num_samples, self.batch_size, self.seed = num_samples, batch_size, seed
         self.start, self.stop = start, stop
+        self.probabilities = None
+        if weights is not None:
+            weights = np.asarray(weights, dtype=np.float64)
+            if weights.shape != (num_samples,) or not np.all(weights >= 0) or weights.sum() <= 0:
+                raise ConfigError(
+                    f"sampling weights must be {num_samples} numbers >= 0 with a positive sum; "
+                    f"got shape {weights.shape}"
+                )
+            self.probabilities = weights / weights.sum()
 
     def __len__(self) -> int:
         return max(0, self.stop - self.start)
@@ -291,6 +334,11 @@ class StepBatchSampler(torch.utils.data.Sampler[np.ndarray]):
         return np.random.default_rng([self.seed, epoch]).permutation(self.num_samples)
 
     def __iter__(self) -> Iterator[np.ndarray]:
+        if self.probabilities is not None:
+            for step in range(self.start, self.stop):
+                rng = np.random.default_rng([self.seed, step])
+                yield rng.choice(self.num_samples, self.batch_size, p=self.probabilities)
+            return
         position = self.start * self.batch_size
         epoch, offset = divmod(position, self.num_samples)
         order = self._permutation(epoch)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from prism.config import AlignLossName, StopGradient
+from prism.config import AlignLossName, AlignReduction, StopGradient
 from prism.errors import ConfigError, ShapeError
 from prism.schema import ACTION_DIM, ACTION_FINGER, ACTION_QUAT, ACTION_XYZ
 
@@ -72,8 +72,9 @@ def align_loss(
     kind: AlignLossName = "huber",
     stop_gradient: StopGradient = "none",
     delta: float = 1.0,
+    reduction: AlignReduction = "mean",
 ) -> torch.Tensor:
-    """Latent alignment loss L_align(z_R, z_P), the mean over batch and embedding entries.
+    """Latent alignment loss L_align(z_R, z_P), the mean over the batch.
 
     Args:
         z_r: `(B, D)` onboard embedding (unit vectors).
@@ -82,6 +83,8 @@ def align_loss(
         stop_gradient: `onboard` detaches z_R (sg(z_R): only P is pulled), `privileged` detaches z_P
             (sg(z_P): only R is pulled), `none` lets both move.
         delta: threshold of the Huber loss.
+        reduction: over the embedding entries, `mean` (the library losses' default) or `sum`
+            (D times larger: the loss of the embedding taken as one vector).
 
     Returns:
         Scalar tensor.
@@ -95,10 +98,16 @@ def align_loss(
             f"stop_gradient={stop_gradient!r} is not one of ['none', 'onboard', 'privileged']"
         )
     if kind == "huber":
-        return F.huber_loss(z_r, z_p, delta=delta)
-    if kind == "mse":
-        return F.mse_loss(z_r, z_p)
-    raise ConfigError(f"align loss kind={kind!r} is not one of ['huber', 'mse']")
+        per_entry = F.huber_loss(z_r, z_p, delta=delta, reduction="none")
+    elif kind == "mse":
+        per_entry = F.mse_loss(z_r, z_p, reduction="none")
+    else:
+        raise ConfigError(f"align loss kind={kind!r} is not one of ['huber', 'mse']")
+    if reduction == "mean":
+        return per_entry.mean()
+    if reduction == "sum":
+        return per_entry.sum(dim=-1).mean()
+    raise ConfigError(f"align reduction={reduction!r} is not one of ['mean', 'sum']")
 
 
 def alignment_distance(z_r: torch.Tensor, z_p: torch.Tensor) -> torch.Tensor:

@@ -16,6 +16,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from prism.config import ImageEncoderName, ModelConfig
+from prism.errors import ConfigError
 from prism.schema import (
     ACTION_DIM,
     ACTION_FINGER,
@@ -25,6 +26,7 @@ from prism.schema import (
     MORPH_DIM,
     PRIVILEGED_DIM,
     TASK_DIM,
+    privileged_columns,
 )
 from prism.stats import Normalizer, Statistics
 
@@ -156,6 +158,12 @@ class MagicModel(nn.Module):
         self.privileged_encoder = mlp([PRIVILEGED_DIM + TASK_DIM, h, h, cfg.embed_dim])
         self.morph_encoder = mlp([MORPH_DIM, h, cfg.morph_dim])
         self.head = mlp([cfg.embed_dim + cfg.morph_dim, h, h, ACTION_DIM])
+        # The auxiliary state head reads privileged entries back from (z_R, z_M): z_M because
+        # the camera rides on the torso, whose length moves it. Absent unless configured, so
+        # the paper's network and its checkpoints stay as they are.
+        columns = privileged_columns(cfg.state_head)
+        self.register_buffer("state_columns", torch.tensor(columns, dtype=torch.long), False)
+        self.state_head = mlp([cfg.embed_dim + cfg.morph_dim, h, len(columns)]) if columns else None
 
     @property
     def device(self) -> torch.device:
@@ -205,6 +213,16 @@ class MagicModel(nn.Module):
     def policy(self, z: torch.Tensor, z_m: torch.Tensor) -> torch.Tensor:
         """π(z, z_M): (B, 8) action in the model's space (standardised xyz / finger, raw quat)."""
         return self.head(torch.cat([z, z_m], dim=-1))
+
+    def predict_state(self, z: torch.Tensor, z_m: torch.Tensor) -> torch.Tensor:
+        """The state head's (B, k) standardised privileged entries `model.state_head` from (z, z_M)."""
+        if self.state_head is None:
+            raise ConfigError("the model has no state head (model.state_head is empty)")
+        return self.state_head(torch.cat([z, z_m], dim=-1))
+
+    def state_target(self, inputs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """The (B, k) entries of the prepared `privileged` that the state head predicts."""
+        return inputs["privileged"][:, self.state_columns]
 
     def to_env_action(self, action: torch.Tensor) -> torch.Tensor:
         """Model-space actions (B, 8) → env actions: xyz [m], unit quaternion, finger in [0, 1]."""

@@ -41,6 +41,16 @@ ACTION_XYZ = slice(0, 3)
 ACTION_QUAT = slice(3, 7)
 ACTION_FINGER = slice(7, 8)
 
+
+def privileged_columns(keys: tuple[str, ...]) -> list[int]:
+    """Columns of the flat `(…, 42)` privileged vector that hold `keys`, in the order given."""
+    starts, start = {}, 0
+    for key, width in PRIVILEGED_KEYS.items():
+        starts[key] = range(start, start + width)
+        start += width
+    return [column for key in keys for column in starts[key]]
+
+
 LOWDIM_WIDTHS: dict[str, int] = {
     "goal": GOAL_DIM,
     "task": TASK_DIM,

@@ -16,13 +16,14 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 import torch
 from tqdm import tqdm
 
 from prism.augment import augment_images
 from prism.checkpoint import CHECKPOINT_NAME, Checkpoint, load_checkpoint, save_checkpoint
 from prism.config import PRISMConfig
-from prism.data import PrismDataset, StepBatchSampler
+from prism.data import PrismDataset, StepBatchSampler, hold_frames
 from prism.errors import ConfigError, DatasetError
 from prism.losses import align_loss, alignment_distance, bc_loss
 from prism.model import MagicModel, build_model
@@ -186,7 +187,17 @@ class Trainer:
         if self.cfg.regime == "two-stage" and self.cfg.teacher_steps == 0:
             self.cfg = dataclasses.replace(self.cfg, teacher_steps=self.cfg.stage_one_steps)
         cfg = self.cfg
-        stats = resumed.stats if resumed else dataset.statistics()
+        initial = None
+        if cfg.init is not None and resumed is None:
+            init = cfg.init / CHECKPOINT_NAME if cfg.init.is_dir() else cfg.init
+            initial = load_checkpoint(init, map_location=self.device)
+            if initial.config.model != cfg.model:
+                raise ConfigError(
+                    f"init {str(cfg.init)!r} has model {initial.config.model}; this run asks for "
+                    f"{cfg.model}"
+                )
+        source = resumed or initial
+        stats = source.stats if source else dataset.statistics()
         if cfg.uses_onboard and not dataset.load_images:
             raise DatasetError(f"regime {cfg.regime!r} trains on images; the dataset skips them")
         if cfg.uses_onboard and dataset.image_size != stats.image_size:
@@ -201,6 +212,8 @@ class Trainer:
         model = build_model(cfg.model, stats, self.device)
         optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
         start = 0
+        if initial:
+            model.load_state_dict(initial.model)
         if resumed:
             model.load_state_dict(resumed.model)
             optimizer.load_state_dict(resumed.optimizer)
@@ -210,7 +223,16 @@ class Trainer:
         loader = torch.utils.data.DataLoader(
             dataset,
             batch_size=None,
-            sampler=StepBatchSampler(len(dataset), cfg.batch_size, cfg.seed, start, cfg.steps),
+            sampler=StepBatchSampler(
+                len(dataset),
+                cfg.batch_size,
+                cfg.seed,
+                start,
+                cfg.steps,
+                weights=None
+                if cfg.hold_weight == 1.0
+                else np.where(hold_frames(dataset.lowdim["action"]), cfg.hold_weight, 1.0),
+            ),
             num_workers=cfg.num_workers,
             pin_memory=self.device.type == "cuda",
             prefetch_factor=4 if cfg.num_workers else None,
@@ -291,27 +313,32 @@ class Trainer:
         terms: dict[str, torch.Tensor] = {}
         if pred_r is not None:
             terms["bc_onboard"] = bc_loss(pred_r.float(), target, cfg.weight_rotation)
+        if z_r is not None and model.state_head is not None:
+            state = model.predict_state(z_r.float(), z_m.float())
+            terms["state"] = (state - model.state_target(inputs)).square().mean()
         if pred_p is not None:
             terms["bc_privileged"] = bc_loss(pred_p.float(), target, cfg.weight_rotation)
         if z_r is not None and z_p is not None:
             z_r, z_p = z_r.float(), z_p.float()
             stop = "privileged" if frozen else cfg.stop_gradient
-            terms["align"] = align_loss(z_r, z_p, cfg.align_loss, stop, cfg.huber_delta)
+            terms["align"] = align_loss(
+                z_r, z_p, cfg.align_loss, stop, cfg.huber_delta, cfg.align_reduction
+            )
             with torch.no_grad():
                 terms["align_distance"] = alignment_distance(z_r, z_p)
         return terms
 
     def _total(self, terms: Mapping[str, torch.Tensor], stage: Stage) -> torch.Tensor:
-        """The weighted loss of the stage; single-term stages take their term as it is."""
+        """The weighted loss of the stage: `onboard-bc` takes BC(π_R) as it is (plus the state head's
+        term when configured), `privileged-bc` and `teacher` take BC(π_P) as it is."""
         cfg = self.cfg
-        if stage == "onboard-bc":
-            return terms["bc_onboard"]
         if stage in ("privileged-bc", "teacher"):
             return terms["bc_privileged"]
         weights = {
-            "bc_onboard": cfg.weight_bc_onboard,
+            "bc_onboard": 1.0 if stage == "onboard-bc" else cfg.weight_bc_onboard,
             "align": cfg.weight_align,
             "bc_privileged": cfg.weight_bc_privileged,
+            "state": cfg.weight_state,
         }
         return torch.stack([weights[k] * terms[k] for k in weights if k in terms]).sum()
 

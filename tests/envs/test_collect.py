@@ -211,3 +211,23 @@ def test_process_and_ray_backends_agree(tmp_path):
             np.testing.assert_array_equal(a["actions"], b["actions"])
             np.testing.assert_array_equal(a["joints"], b["joints"])
             np.testing.assert_array_equal(a["image"], b["image"])
+
+
+def test_dart_records_clean_labels_and_the_noisy_actions_it_executed(tmp_path):
+    """With noise the label is the expert's clean action and `executed_actions` carries the noise."""
+    cfg = small(tmp_path / "dart", episodes=2, noise_xyz=0.005, noise_rot=0.03, kick_prob=0.1)
+    collect(cfg)
+    assert json.loads((tmp_path / "dart" / "collect.json").read_text())["noise_xyz"] == 0.005
+    with h5py.File(shard_paths(tmp_path / "dart")[0], "r") as f:
+        g = f["data"]["demo_0"]
+        labels, executed = g["actions"][:], g["executed_actions"][:]
+        assert g.attrs["source"] == "expert+noise" and g.attrs["success"]
+    assert np.abs(labels[:, :3]).max() <= 0.03 + 1e-6  # the expert's step bound: clean labels
+    xyz_noise = executed[:, :3] - labels[:, :3]
+    assert 0.002 < xyz_noise.std() < 0.012
+    np.testing.assert_allclose(np.linalg.norm(executed[:, 3:7], axis=1), 1.0, atol=1e-5)
+    assert not np.allclose(executed[:, 3:7], labels[:, 3:7])
+    clean = small(tmp_path / "clean", episodes=1)
+    assert "noise_xyz" not in clean.dataset_key()  # noise-free folders keep their key
+    with pytest.raises(Exception, match="kick_prob"):
+        small(tmp_path / "bad", kick_prob=1.5)

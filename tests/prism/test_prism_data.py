@@ -11,7 +11,8 @@ import pytest
 import torch
 from prism_synthetic import write_shard
 
-from prism import DatasetError, PrismDataset, StepBatchSampler
+from prism import ConfigError, DatasetError, PrismDataset, StepBatchSampler
+from prism.data import hold_frames
 from prism.schema import PRIVILEGED_KEYS
 
 
@@ -197,3 +198,25 @@ def test_image_size_mismatch_between_shards(tmp_path: Path) -> None:
     write_shard(tmp_path / "b.hdf5", image_size=16)
     with pytest.raises(DatasetError, match="image_size 16 differs from 32"):
         PrismDataset(tmp_path)
+
+
+def test_hold_frames_are_the_still_actions() -> None:
+    """A frame is a hold when its action moves < 1 mm and turns < 1°; 2 mm or 2° is not."""
+    still, moving, turning = np.zeros(8), np.zeros(8), np.zeros(8)
+    still[3] = moving[3] = 1.0
+    moving[0] = 0.002
+    angle = np.deg2rad(2.0)
+    turning[3], turning[6] = np.cos(angle / 2), np.sin(angle / 2)
+    assert hold_frames(np.stack([still, moving, turning])).tolist() == [True, False, False]
+
+
+def test_weighted_sampler_follows_the_weights_and_the_step() -> None:
+    """Weights 0 are never drawn, weight 3 three times as often as 1, and step k's batch is fixed."""
+    weights = np.array([0.0, 1.0, 3.0])
+    draws = np.concatenate(list(StepBatchSampler(3, 400, 7, 0, 10, weights=weights)))
+    counts = np.bincount(draws, minlength=3)
+    assert counts[0] == 0 and 2.6 < counts[2] / counts[1] < 3.4
+    later = list(StepBatchSampler(3, 400, 7, 4, 10, weights=weights))
+    np.testing.assert_array_equal(later[0], list(StepBatchSampler(3, 400, 7, 0, 10, weights))[4])
+    with pytest.raises(ConfigError, match="weights"):
+        StepBatchSampler(3, 4, 0, 0, 1, weights=np.zeros(3))

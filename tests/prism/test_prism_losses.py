@@ -122,3 +122,27 @@ def test_alignment_distance() -> None:
     z = torch.tensor([[1.0, 0.0], [0.0, 1.0]])
     assert alignment_distance(z, z.flip(0)).item() == pytest.approx(math.sqrt(2))
     assert alignment_distance(z, z).item() == 0.0
+
+
+def test_align_sum_is_the_mean_times_the_width() -> None:
+    """Summed over the D entries, the alignment loss is D times the mean (Huber and MSE)."""
+    generator = torch.Generator().manual_seed(1)
+    z_r = torch.nn.functional.normalize(torch.randn(5, 16, generator=generator), dim=-1)
+    z_p = torch.nn.functional.normalize(torch.randn(5, 16, generator=generator), dim=-1)
+    for kind in ("huber", "mse"):
+        mean = align_loss(z_r, z_p, kind, reduction="mean")
+        total = align_loss(z_r, z_p, kind, reduction="sum")
+        assert total.item() == pytest.approx(16 * mean.item(), rel=1e-6)
+    # Entries closer than delta = 1: Huber is half the squared distance, ‖z_R − z_P‖² / 2.
+    near = torch.nn.functional.normalize(z_r + 0.1 * z_p, dim=-1)
+    expected = 0.5 * (z_r - near).square().sum(-1).mean()
+    assert align_loss(z_r, near, "huber", reduction="sum").item() == pytest.approx(
+        expected.item(), rel=1e-5
+    )
+
+
+def test_unknown_align_reduction_is_named() -> None:
+    """A reduction other than mean / sum is a ConfigError naming it."""
+    z = torch.ones(2, 4) / 2
+    with pytest.raises(ConfigError, match="'max'"):
+        align_loss(z, z, reduction="max")  # type: ignore[arg-type]

@@ -291,3 +291,29 @@ def test_default_threads_leave_a_core_per_loader_worker():
     assert default_threads(0) == cores
     assert default_threads(1) == max(1, cores - 1)
     assert default_threads(cores + 5) == 1
+
+
+def test_state_head_learns_the_hand_position(tiny_dir: Path, make_config: MakeConfig) -> None:
+    """With weight_state the head's error on the `ee` entries of 16 samples falls below a fifth."""
+    cfg = make_config(
+        steps=150,
+        batch_size=16,
+        lr=2e-3,
+        log_every=10,
+        weight_state=1.0,
+        model=ModelConfig(embed_dim=32, morph_dim=8, hidden_dim=128, state_head=("ee",)),
+        augment=AugmentConfig(prob=0.0),
+    )
+    policy = Trainer(cfg).fit(tiny_dir)
+    records = train_records(cfg.out)
+    assert records[-1]["state"] < 0.2 * records[0]["state"]
+    assert policy.model.state_columns.tolist() == list(range(8, 17))  # after joints (8)
+    assert load_policy(cfg.out).model.state_head is not None
+
+
+def test_state_weight_without_a_head_is_refused(make_config: MakeConfig) -> None:
+    """weight_state > 0 with no state head is a ConfigError that says what to set."""
+    with pytest.raises(ConfigError, match="state-head"):
+        make_config(weight_state=1.0)
+    with pytest.raises(ConfigError, match="'hand'"):
+        ModelConfig(state_head=("hand",))

@@ -1,0 +1,292 @@
+"""What makes π_R see: the onboard policy on reach, collected, trained and evaluated from scratch.
+
+Reach demonstrations on random designs (Algorithm 1) → PRISM → π_R scored on held-out episodes (seeds
+from ``--eval-seed``, 10⁶ by default) of the human design and of 8 fixed random designs, beside π_P
+on the human design. Every stage resumes what is on disk (``--runs``).
+
+Without ``--ablation`` it trains the default configuration only (arm ``DEFAULT_ARM``). With it, every
+arm of ``ARMS``: row 0 is the paper's PRISM, each other arm changes one thing (docs/results.md,
+"What makes π_R see"). ``--seeds 0 1`` adds training seeds.
+
+Time here (2 cores): ``quick`` ≈ 8 min for the default arm (1 min collection, 3 min training,
+4 min evaluation); ``small`` ≈ 40 min (8 min collection, 20 min training, 10 min evaluation);
+``--ablation`` multiplies the training and evaluation by the arms.
+
+    python examples/exp_onboard_reach.py --scale quick
+    python examples/exp_onboard_reach.py --scale small --ablation --seeds 0 1
+
+Writes docs/results/onboard_reach.{md,json,png} (under ``--runs`` when given). Its last line is
+``onboard reach: human H random R privileged P`` for the default arm's first seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import tyro
+from matplotlib.figure import Figure
+
+from morphgym import Morphology
+from morphgym.collect import CollectConfig, collect
+from optimize.evaluate import HELD_OUT_SEED, EvalResult, evaluate, wilson_interval
+from optimize.experiments import fmt_design, random_designs
+from prism import PRISMConfig, PrismDataset, Trainer, load_policy
+from prism.trainer import resumed_config
+
+NAME = "onboard_reach"
+
+
+@dataclasses.dataclass(frozen=True)
+class Scale:
+    """Data, training and evaluation sizes of one scale."""
+
+    episodes: int  # reach demonstrations on random designs
+    steps: int  # PRISM optimiser steps
+    batch_size: int
+    image_size: int
+    eval_episodes: int  # per design
+    designs: int  # random designs beside the human one
+
+
+SCALES = {
+    "tiny": Scale(episodes=8, steps=20, batch_size=16, image_size=32, eval_episodes=2, designs=1),
+    "quick": Scale(
+        episodes=1000, steps=4000, batch_size=64, image_size=64, eval_episodes=64, designs=8
+    ),
+    "small": Scale(
+        episodes=5000, steps=20000, batch_size=64, image_size=64, eval_episodes=64, designs=8
+    ),
+}
+
+#: The arms of the ablation: PRISMConfig fields over the paper's configuration (row 0). Nested
+#: fields are dicts (``model``). Each arm beyond the paper is named in docs/prism.md.
+ARMS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "align-sum": {"align_reduction": "sum", "stop_gradient": "privileged"},
+    "state-ee": {"model": {"state_head": ("ee",)}, "weight_state": 1.0},
+}
+DEFAULT_ARM = "paper"
+
+
+@dataclasses.dataclass(frozen=True)
+class Args:
+    """What makes π_R see: collect, train and evaluate π_R on reach from scratch."""
+
+    scale: Literal["tiny", "quick", "small"] = "quick"
+    ablation: Annotated[bool, tyro.conf.arg(help="train and score every arm of ARMS")] = False
+    arms: Annotated[
+        tuple[str, ...], tyro.conf.arg(help="arms to run (default: all with --ablation)")
+    ] = ()
+    seeds: Annotated[tuple[int, ...], tyro.conf.arg(help="training seeds")] = (0,)
+    eval_seed: Annotated[int, tyro.conf.arg(help="first held-out episode seed")] = HELD_OUT_SEED
+    runs: Annotated[Path | None, tyro.conf.arg(help="run folder (default runs/onboard_reach)")] = (
+        None
+    )
+    workers: Annotated[int, tyro.conf.arg(help="collection and evaluation processes")] = 2
+
+    def __post_init__(self) -> None:
+        unknown = [a for a in self.arms if a not in ARMS]
+        if unknown:
+            raise SystemExit(f"exp_onboard_reach: unknown arms {unknown}; valid: {list(ARMS)}")
+
+
+def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
+    """The PRISMConfig of ``arm`` at ``scale`` (the paper's PRISM plus the arm's fields)."""
+    fields = dict(ARMS[arm])
+    base = PRISMConfig(out=out, steps=scale.steps, batch_size=scale.batch_size, seed=seed)
+    model = dataclasses.replace(base.model, **fields.pop("model", {}))
+    augment = dataclasses.replace(base.augment, **fields.pop("augment", {}))
+    return dataclasses.replace(
+        base, model=model, augment=augment, progress=False, resume=True, **fields
+    )
+
+
+def train(cfg: PRISMConfig, dataset: PrismDataset) -> float:
+    """Trains (or resumes) the run in ``cfg.out``; returns its training wall time [s]."""
+    done = False
+    if (cfg.out / "checkpoint.pt").exists():
+        saved = load_policy(cfg.out)
+        resumed_config(saved.config, cfg)  # a run of another configuration is an error, not reused
+        done = saved.step >= cfg.steps
+    if not done:
+        print(f"onboard reach: training {cfg.out} ({cfg.steps} steps)", flush=True)
+        Trainer(cfg).fit(dataset)
+    records = [json.loads(x) for x in (cfg.out / "metrics.jsonl").read_text().splitlines()]
+    return max(r.get("time_s", 0.0) for r in records)
+
+
+def scored(run: Path, design: Morphology, mode: str, args: Args, scale: Scale) -> dict[str, Any]:
+    """``evaluate`` of ``run`` on ``design``, kept in ``run/evals/`` for the checkpoint it scored."""
+    stat = (run / "checkpoint.pt").stat()
+    stamp = [stat.st_size, stat.st_mtime_ns]
+    key = (
+        "human"
+        if design == Morphology.human()
+        else "_".join(f"{v:+.4f}" for v in design.to_array())
+    )
+    cache = run / "evals" / f"{key}_{mode}_{scale.eval_episodes}_{args.eval_seed}.json"
+    if cache.exists() and json.loads(cache.read_text())["checkpoint"] == stamp:
+        return json.loads(cache.read_text())["result"]
+    result: EvalResult = evaluate(
+        str(run),
+        design,
+        "reach",
+        scale.eval_episodes,
+        args.eval_seed,
+        mode=mode,  # type: ignore[arg-type]
+        workers=args.workers,
+        image_size=scale.image_size,
+    )
+    out = result.to_dict()
+    cache.parent.mkdir(exist_ok=True)
+    cache.with_suffix(".tmp").write_text(json.dumps({"checkpoint": stamp, "result": out}))
+    cache.with_suffix(".tmp").replace(cache)
+    return out
+
+
+def pooled(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Success, Wilson interval and median final / smallest errors over several evaluations."""
+    wins = [s for r in results for s in r["successes"]]
+    final = [f for r in results for f in r["final"]]
+    smallest = [f for r in results for f in r["smallest"]]
+
+    def median(rows: list[dict[str, float]], key: str, scale: float) -> float | None:
+        values = [row[key] for row in rows if key in row]
+        return float(np.median(values)) * scale if values else None
+
+    return {
+        "success": float(np.mean(wins)),
+        "ci95": list(wilson_interval(sum(wins), len(wins))),
+        "episodes": len(wins),
+        "final_distance_mm": median(final, "goal_distance", 1000.0),
+        "final_angle_deg": median(final, "goal_angle", 180.0 / np.pi),
+        "smallest_distance_mm": median(smallest, "goal_distance", 1000.0),
+        "smallest_angle_deg": median(smallest, "goal_angle", 180.0 / np.pi),
+    }
+
+
+def main(args: Args) -> dict[str, Any]:
+    scale = SCALES[args.scale]
+    root = (args.runs or Path("runs/onboard_reach")) / args.scale
+    results = (args.runs / "results") if args.runs else Path("docs/results")
+    arms = list(args.arms) or (list(ARMS) if args.ablation else [DEFAULT_ARM])
+    t0 = time.perf_counter()
+    data = root / "data"
+    summary = collect(
+        CollectConfig(
+            task="reach",
+            episodes=scale.episodes,
+            morph="random",
+            workers=args.workers,
+            out=data,
+            image_size=scale.image_size,
+        )
+    )
+    collect_s = summary.get("wall_s", time.perf_counter() - t0)
+    dataset = PrismDataset(data, cache_images=scale.episodes <= 2000)
+    designs = [Morphology.human(), *random_designs(scale.designs)]
+    rows = []
+    for arm in arms:
+        for seed in args.seeds:
+            cfg = arm_config(arm, scale, seed, root / f"{arm}-s{seed}")
+            train_s = train(cfg, dataset)
+            t_eval = time.perf_counter()
+            human = scored(cfg.out, designs[0], "onboard", args, scale)
+            privileged = scored(cfg.out, designs[0], "privileged", args, scale)
+            others = [scored(cfg.out, d, "onboard", args, scale) for d in designs[1:]]
+            records = [json.loads(x) for x in (cfg.out / "metrics.jsonl").read_text().splitlines()]
+            last = [r for r in records if "align_distance" in r][-1:]
+            row = {
+                "arm": arm,
+                "seed": seed,
+                "config": ARMS[arm],
+                "demonstrations": scale.episodes,
+                "steps": scale.steps,
+                "train_min": train_s / 60,
+                "human": pooled([human]),
+                "random": pooled(others),
+                "random_per_design": [o["success_rate"] for o in others],
+                "privileged_human": pooled([privileged]),
+                "align_distance": last[0]["align_distance"] if last else None,
+                "eval_min": (time.perf_counter() - t_eval) / 60,
+            }
+            rows.append(row)
+            print(
+                f"onboard reach: {arm} seed {seed}: human {row['human']['success']:.3f} "
+                f"random {row['random']['success']:.3f} "
+                f"privileged {row['privileged_human']['success']:.3f}",
+                flush=True,
+            )
+    payload = {
+        "experiment": NAME,
+        "scale": dataclasses.asdict(scale) | {"name": args.scale},
+        "eval_seed": args.eval_seed,
+        "designs": [fmt_design(d) for d in designs],
+        "collect_min": collect_s / 60,
+        "wall_min": (time.perf_counter() - t0) / 60,
+        "written": time.strftime("%Y-%m-%d %H:%M"),
+        "rows": rows,
+    }
+    write(results, payload)
+    first = next(r for r in rows if r["arm"] == arms[0])
+    print(
+        f"onboard reach: human {first['human']['success']:.3f} "
+        f"random {first['random']['success']:.3f} "
+        f"privileged {first['privileged_human']['success']:.3f}"
+    )
+    return payload
+
+
+def _fmt(value: float | None, digits: int = 0) -> str:
+    return "–" if value is None else f"{value:.{digits}f}"
+
+
+def write(results: Path, payload: dict[str, Any]) -> None:
+    """``onboard_reach.json`` (every number), ``.md`` (the table) and ``.png`` (the bars)."""
+    results.mkdir(parents=True, exist_ok=True)
+    (results / f"{NAME}.json").write_text(json.dumps(payload, indent=1))
+    scale = payload["scale"]
+    lines = [
+        f"Scale `{scale['name']}`: {scale['episodes']} reach demonstrations on random designs, "
+        f"{scale['image_size']}² images, {scale['steps']} steps × {scale['batch_size']}; "
+        f"{scale['eval_episodes']} held-out episodes (seeds from {payload['eval_seed']}) on the "
+        f"human design and on each of {scale['designs']} random designs.",
+        "",
+        "| arm | seed | π_R human | 95 % CI | π_R random | 95 % CI | π_P human | final dist. "
+        "[mm] | final angle [°] | smallest dist. [mm] | align dist. | train [min] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in payload["rows"]:
+        h, rnd = r["human"], r["random"]
+        lines.append(
+            f"| {r['arm']} | {r['seed']} | {h['success']:.3f} | {h['ci95'][0]:.2f}–{h['ci95'][1]:.2f} "
+            f"| {rnd['success']:.3f} | {rnd['ci95'][0]:.2f}–{rnd['ci95'][1]:.2f} "
+            f"| {r['privileged_human']['success']:.3f} | {_fmt(h['final_distance_mm'])} "
+            f"| {_fmt(h['final_angle_deg'], 1)} | {_fmt(h['smallest_distance_mm'])} "
+            f"| {_fmt(r['align_distance'], 2)} | {r['train_min']:.1f} |"
+        )
+    (results / f"{NAME}.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    fig = Figure(figsize=(max(5.0, 1.2 * len(payload["rows"])), 3.4))
+    ax = fig.subplots()
+    labels = [f"{r['arm']}\ns{r['seed']}" for r in payload["rows"]]
+    x = np.arange(len(labels))
+    for offset, key, name in ((-0.2, "human", "human design"), (0.2, "random", "random designs")):
+        values = np.array([r[key]["success"] for r in payload["rows"]])
+        ci = np.array([r[key]["ci95"] for r in payload["rows"]]).reshape(-1, 2)
+        err = np.vstack([values - ci[:, 0], ci[:, 1] - values]).clip(min=0)
+        ax.bar(x + offset, values, 0.4, yerr=err, capsize=3, label=f"π_R, {name}")
+    ax.set_xticks(x, labels)
+    ax.set_ylim(0, 1)
+    ax.set_ylabel("reach success (95 % Wilson CI)")
+    ax.legend(fontsize=8)
+    fig.savefig(results / f"{NAME}.png", dpi=110, bbox_inches="tight")
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

@@ -1,0 +1,212 @@
+"""DAgger rounds (Ross et al. 2011): ``magic dagger`` and :func:`dagger`.
+
+Round r rolls out the policy of round r − 1 (round 0: ``--policy``) on random designs, executes the
+expert's action instead with probability ``beta`` per step, labels *every* visited state with the
+expert's action, and writes the rollouts as shards of ``source = "policy+expert-labels"``
+(docs/dataset.md). It then trains on the union of the expert data and every round so far, starting
+from the previous policy's weights (``--finetune``, default) or from scratch. Each round lives in
+``<out>/round-<r>/`` (``data/`` and ``policy/``): rollout units are atomic shards and training
+resumes, so a rerun after a kill picks up where it stopped.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+import json
+import multiprocessing as mp
+import sys
+import time
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import tyro
+from tqdm import tqdm
+
+HELD_OUT_OFFSET = 2_000_000
+"""Rollout seeds start here: apart from collection (0 …) and evaluation (10⁶ …)."""
+
+
+class DaggerError(ValueError):
+    """A bad DAgger setting."""
+
+
+@dataclasses.dataclass(frozen=True)
+class DaggerConfig:
+    """DAgger: roll out a PRISM policy, label every visited state with the expert, retrain."""
+
+    policy: Annotated[Path, tyro.conf.arg(help="PRISM run (folder) that round 1 rolls out")]
+    data: Annotated[tuple[Path, ...], tyro.conf.arg(help="the expert dataset folder(s)")]
+    out: Annotated[Path, tyro.conf.arg(help="DAgger folder: round-<r>/data, round-<r>/policy")] = (
+        Path("runs/dagger")
+    )
+    task: Annotated[str, tyro.conf.arg(help="reach, pick, place or close")] = "reach"
+    rounds: Annotated[int, tyro.conf.arg(help="DAgger rounds")] = 2
+    episodes: Annotated[int, tyro.conf.arg(help="rollouts per round")] = 200
+    beta: Annotated[
+        float, tyro.conf.arg(help="chance per step that the expert's action is executed")
+    ] = 0.3
+    max_steps: Annotated[int, tyro.conf.arg(help="rollout length cap [steps]")] = 80
+    mode: Annotated[
+        str, tyro.conf.arg(help="the branch that drives: onboard (π_R) or privileged")
+    ] = "onboard"
+    steps: Annotated[int, tyro.conf.arg(help="training steps per round")] = 4000
+    finetune: Annotated[
+        bool, tyro.conf.arg(help="start each round from the previous weights (else from scratch)")
+    ] = True
+    seed: Annotated[int, tyro.conf.arg(help="rollout seed of round 1, episode 0")] = HELD_OUT_OFFSET
+    workers: Annotated[int, tyro.conf.arg(help="rollout processes")] = 2
+    unit_size: Annotated[int, tyro.conf.arg(help="rollouts per shard")] = 8
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "policy", Path(self.policy))
+        object.__setattr__(self, "out", Path(self.out))
+        object.__setattr__(self, "data", tuple(Path(d) for d in self.data))
+        for name in ("rounds", "episodes", "max_steps", "steps", "workers", "unit_size"):
+            if getattr(self, name) < 1:
+                raise DaggerError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not 0.0 <= self.beta <= 1.0:
+            raise DaggerError(f"beta must lie in [0, 1], got {self.beta}")
+        if self.task not in ("reach", "pick", "place", "close"):
+            raise DaggerError(f"task {self.task!r} is not one of reach, pick, place, close")
+        if self.mode not in ("onboard", "privileged"):
+            raise DaggerError(f"mode {self.mode!r} is not 'onboard' or 'privileged'")
+        if not (self.policy / "checkpoint.pt").exists() and not self.policy.is_file():
+            raise DaggerError(f"--policy {str(self.policy)!r} holds no PRISM checkpoint")
+        missing = [str(d) for d in self.data if not d.is_dir()]
+        if missing or not self.data:
+            raise DaggerError(f"--data needs existing dataset folders; missing: {missing or '[]'}")
+
+    def round_seed(self, r: int) -> int:
+        """Seed of round ``r``'s first rollout (1-based rounds); rounds never share seeds."""
+        return self.seed + (r - 1) * self.episodes
+
+
+# ------------------------------------------------------------------------------ rollouts
+_WORKER: dict[str, Any] = {}
+
+
+def _rollout_unit(
+    policy: str,
+    mode: str,
+    task: str,
+    image_size: int,
+    seeds: list[int],
+    beta: float,
+    max_steps: int,
+    path: str,
+) -> dict[str, Any]:
+    """Rolls out ``seeds`` with ``policy`` (expert mixed in) and writes one shard at ``path``."""
+    import gymnasium as gym
+    import torch
+
+    import morphgym
+    from morphgym.dataset import Episode, write_shard
+    from morphgym.mjcf import mjcf_sha1
+    from prism import load_policy
+
+    torch.set_num_threads(1)
+    key = (policy, task, image_size)
+    if _WORKER.get("key") != key:
+        env = gym.make(morphgym.ENV_IDS[task], morph="random", image_size=image_size)
+        _WORKER.update(key=key, env=env, expert=morphgym.make_expert(env), pol=load_policy(policy))
+    env, expert, pol = _WORKER["env"], _WORKER["expert"], _WORKER["pol"]
+    episodes, successes, t0 = [], 0, time.perf_counter()
+    for seed in seeds:
+        obs, info = env.reset(seed=seed)
+        expert.reset(obs, info)
+        rng = np.random.default_rng([seed, 0xDA66])
+        u = env.unwrapped
+        episode = Episode(u.task_name, seed, u.morph.to_array(), mjcf_sha1(u.morph, u.task_name))
+        episode.source = "policy+expert-labels"
+        for _ in range(max_steps):
+            label = expert.act(obs)
+            executed = label if rng.random() < beta else np.asarray(pol.act(obs, mode=mode))
+            episode.add(obs, label, u.data.qpos, u.data.qvel, executed)
+            obs, _, terminated, truncated, info = env.step(executed)
+            if terminated or truncated:
+                break
+        episode.success = bool(info.get("is_success", False))
+        successes += episode.success
+        episodes.append(episode)
+    stats = {"seeds": seeds, "successes": successes, "wall_s": time.perf_counter() - t0}
+    write_shard(Path(path), episodes, stats, morphgym.ENV_IDS[task], image_size)
+    return stats
+
+
+def rollouts(cfg: DaggerConfig, r: int, policy: Path, image_size: int) -> Path:
+    """Round ``r``'s rollout shards (the missing units only); returns their folder."""
+    from morphgym.dataset import shard_name
+
+    folder = cfg.out / f"round-{r}" / "data"
+    folder.mkdir(parents=True, exist_ok=True)
+    for tmp in folder.glob("*.tmp"):
+        tmp.unlink()
+    first = cfg.round_seed(r)
+    units = -(-cfg.episodes // cfg.unit_size)
+    todo = []
+    for unit in range(units):
+        seeds = list(
+            range(
+                first + unit * cfg.unit_size, first + min((unit + 1) * cfg.unit_size, cfg.episodes)
+            )
+        )
+        if not (folder / shard_name(unit)).exists():
+            todo.append((unit, seeds))
+    args = (str(policy), cfg.mode, cfg.task, image_size)
+    bar = tqdm(total=units, initial=units - len(todo), desc=f"dagger round {r}", unit="shard")
+    with cf.ProcessPoolExecutor(cfg.workers, mp_context=mp.get_context("spawn")) as pool:
+        futures = [
+            pool.submit(
+                _rollout_unit, *args, seeds, cfg.beta, cfg.max_steps, str(folder / shard_name(u))
+            )
+            for u, seeds in todo
+        ]
+        for future in cf.as_completed(futures):
+            future.result()
+            bar.update(1)
+    bar.close()
+    return folder
+
+
+# ------------------------------------------------------------------------------ the rounds
+def dagger(cfg: DaggerConfig) -> list[Path]:
+    """Runs (or resumes) every round; returns the policy folder of each round."""
+    from prism import PrismDataset, Trainer, load_policy
+
+    start = load_policy(cfg.policy)
+    base = dataclasses.replace(start.config, progress=True, resume=True, steps=cfg.steps)
+    image_size = start.model.normalizer.stats.image_size
+    folders, policies, previous = [], [], cfg.policy
+    for r in range(1, cfg.rounds + 1):
+        folders.append(rollouts(cfg, r, previous, image_size))
+        out = cfg.out / f"round-{r}" / "policy"
+        train_cfg = dataclasses.replace(base, out=out, init=previous if cfg.finetune else None)
+        done = (out / "checkpoint.pt").exists() and load_policy(out).step >= cfg.steps
+        if not done:
+            Trainer(train_cfg).fit(PrismDataset([*cfg.data, *folders]))
+        (cfg.out / "dagger.json").write_text(
+            json.dumps(
+                {"config": {k: str(v) for k, v in dataclasses.asdict(cfg).items()}, "rounds": r},
+                indent=1,
+            )
+        )
+        policies.append(out)
+        previous = out
+        print(f"dagger: round {r} policy in {out}", file=sys.stderr)
+    return policies
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        cfg = tyro.cli(DaggerConfig, args=argv, prog="magic dagger")
+        dagger(cfg)
+    except DaggerError as error:
+        print(f"magic dagger: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
