@@ -59,7 +59,7 @@ SCALES = {
         episodes=1000, steps=4000, batch_size=64, image_size=64, eval_episodes=64, designs=8
     ),
     "small": Scale(
-        episodes=5000, steps=20000, batch_size=64, image_size=64, eval_episodes=64, designs=8
+        episodes=5000, steps=10000, batch_size=64, image_size=64, eval_episodes=64, designs=8
     ),
 }
 
@@ -69,6 +69,9 @@ ARMS: dict[str, dict[str, Any]] = {
     "paper": {},
     "align-sum": {"align_reduction": "sum", "stop_gradient": "privileged"},
     "state-ee": {"model": {"state_head": ("ee",)}, "weight_state": 1.0},
+    "coord-state": {"model": {"state_head": ("ee",), "coord_channels": True}, "weight_state": 1.0},
+    "no-augment": {"augment": {"prob": 0.0}},
+    "image-goal": {"model": {"onboard_goal": False}},
 }
 DEFAULT_ARM = "paper"
 
@@ -88,6 +91,9 @@ class Args:
         None
     )
     workers: Annotated[int, tyro.conf.arg(help="collection and evaluation processes")] = 2
+    designs: Annotated[
+        int | None, tyro.conf.arg(help="random designs scored (default: the scale's)")
+    ] = None
 
     def __post_init__(self) -> None:
         unknown = [a for a in self.arms if a not in ARMS]
@@ -172,6 +178,8 @@ def pooled(results: list[dict[str, Any]]) -> dict[str, Any]:
 
 def main(args: Args) -> dict[str, Any]:
     scale = SCALES[args.scale]
+    if args.designs is not None:
+        scale = dataclasses.replace(scale, designs=args.designs)
     root = (args.runs or Path("runs/onboard_reach")) / args.scale
     results = (args.runs / "results") if args.runs else Path("docs/results")
     arms = list(args.arms) or (list(ARMS) if args.ablation else [DEFAULT_ARM])
@@ -209,7 +217,7 @@ def main(args: Args) -> dict[str, Any]:
                 "steps": scale.steps,
                 "train_min": train_s / 60,
                 "human": pooled([human]),
-                "random": pooled(others),
+                "random": pooled(others) if others else None,
                 "random_per_design": [o["success_rate"] for o in others],
                 "privileged_human": pooled([privileged]),
                 "align_distance": last[0]["align_distance"] if last else None,
@@ -218,7 +226,7 @@ def main(args: Args) -> dict[str, Any]:
             rows.append(row)
             print(
                 f"onboard reach: {arm} seed {seed}: human {row['human']['success']:.3f} "
-                f"random {row['random']['success']:.3f} "
+                f"random {_rate(row['random'])} "
                 f"privileged {row['privileged_human']['success']:.3f}",
                 flush=True,
             )
@@ -236,10 +244,18 @@ def main(args: Args) -> dict[str, Any]:
     first = next(r for r in rows if r["arm"] == arms[0])
     print(
         f"onboard reach: human {first['human']['success']:.3f} "
-        f"random {first['random']['success']:.3f} "
+        f"random {_rate(first['random'])} "
         f"privileged {first['privileged_human']['success']:.3f}"
     )
     return payload
+
+
+def _rate(result: dict[str, Any] | None) -> str:
+    return "–" if result is None else f"{result['success']:.3f}"
+
+
+def _ci(result: dict[str, Any] | None) -> str:
+    return "–" if result is None else f"{result['ci95'][0]:.2f}–{result['ci95'][1]:.2f}"
 
 
 def _fmt(value: float | None, digits: int = 0) -> str:
@@ -264,8 +280,7 @@ def write(results: Path, payload: dict[str, Any]) -> None:
     for r in payload["rows"]:
         h, rnd = r["human"], r["random"]
         lines.append(
-            f"| {r['arm']} | {r['seed']} | {h['success']:.3f} | {h['ci95'][0]:.2f}–{h['ci95'][1]:.2f} "
-            f"| {rnd['success']:.3f} | {rnd['ci95'][0]:.2f}–{rnd['ci95'][1]:.2f} "
+            f"| {r['arm']} | {r['seed']} | {_rate(h)} | {_ci(h)} | {_rate(rnd)} | {_ci(rnd)} "
             f"| {r['privileged_human']['success']:.3f} | {_fmt(h['final_distance_mm'])} "
             f"| {_fmt(h['final_angle_deg'], 1)} | {_fmt(h['smallest_distance_mm'])} "
             f"| {_fmt(r['align_distance'], 2)} | {r['train_min']:.1f} |"
@@ -277,8 +292,9 @@ def write(results: Path, payload: dict[str, Any]) -> None:
     labels = [f"{r['arm']}\ns{r['seed']}" for r in payload["rows"]]
     x = np.arange(len(labels))
     for offset, key, name in ((-0.2, "human", "human design"), (0.2, "random", "random designs")):
-        values = np.array([r[key]["success"] for r in payload["rows"]])
-        ci = np.array([r[key]["ci95"] for r in payload["rows"]]).reshape(-1, 2)
+        empty = {"success": np.nan, "ci95": [np.nan, np.nan]}
+        values = np.array([(r[key] or empty)["success"] for r in payload["rows"]])
+        ci = np.array([(r[key] or empty)["ci95"] for r in payload["rows"]]).reshape(-1, 2)
         err = np.vstack([values - ci[:, 0], ci[:, 1] - values]).clip(min=0)
         ax.bar(x + offset, values, 0.4, yerr=err, capsize=3, label=f"π_R, {name}")
     ax.set_xticks(x, labels)

@@ -36,7 +36,7 @@ import morphgym
 from morphgym import BASE_LENGTHS, DELTA_RANGES, LINKS, Morphology
 from morphgym.constants import OVERVIEW_SIZE
 from optimize.evaluate import HELD_OUT_SEED, wilson_interval
-from optimize.search import TASK_GROUPS, SearchConfig, study_storage, surrogate
+from optimize.search import TASK_GROUPS, SearchConfig, study_storage, surrogate_results
 
 if TYPE_CHECKING:
     import mujoco
@@ -90,6 +90,8 @@ class Design:
     morph: Morphology
     search_value: float | None
     per_task: dict[str, tuple[int, int]]
+    diagnostics: dict[str, dict[str, dict[str, float]]] = dataclasses.field(default_factory=dict)
+    """Per task, ``EvalResult.diagnostics()``: median final and smallest task terms."""
 
     @property
     def mean(self) -> float:
@@ -155,13 +157,18 @@ def collect_designs(
 
     def design(name: str, trial: optuna.trial.FrozenTrial | None) -> Design:
         morph = Morphology.human() if trial is None else Morphology.from_any(trial.params)
-        rates = None if trial is None else known.get((trial.number, episodes))
+        rates, why = (
+            (None, {}) if trial is None else known.get((trial.number, episodes), (None, {}))
+        )
         if rates is None:
             print(f"report: evaluating {name} design on {episodes} episodes per task")
-            rates = surrogate(scfg, morph, episodes)
+            results = surrogate_results(scfg, morph, episodes)
+            rates = {task: r.success_rate for task, r in results.items()}
+            why = {task: r.diagnostics() for task, r in results.items()}
         per_task = {task: (round(rate * episodes), episodes) for task, rate in rates.items()}
         value = None if trial is None else trial.value
-        return Design(name, None if trial is None else trial.number, morph, value, per_task)
+        number = None if trial is None else trial.number
+        return Design(name, number, morph, value, per_task, why)
 
     baseline = next((t for t in complete if t.user_attrs.get("baseline") == "human"), None)
     human = design("human", baseline)
@@ -177,8 +184,8 @@ def collect_designs(
 
 def _known_rates(
     scfg: SearchConfig, stored: dict[str, Any], trials: list[optuna.trial.FrozenTrial]
-) -> dict[tuple[int, int], dict[str, float]]:
-    """Per-task success rates the search measured, by (trial number, episodes).
+) -> dict[tuple[int, int], tuple[dict[str, float], dict[str, Any]]]:
+    """Per-task success rates and diagnostics the search measured, by (trial number, episodes).
 
     None when the report measures differently from the search (another objective or policy) or
     the study does not say how the search measured (no stored config).
@@ -188,7 +195,7 @@ def _known_rates(
         return {}
     tasks = set(TASK_GROUPS[scfg.task])
     known = {
-        (t.number, scfg.episodes): t.user_attrs["per_task"]
+        (t.number, scfg.episodes): (t.user_attrs["per_task"], t.user_attrs.get("diagnostics", {}))
         for t in trials
         if set(t.user_attrs.get("per_task", {})) == tasks
     }
@@ -197,7 +204,10 @@ def _known_rates(
     if summary.get("study") == scfg.study:
         for row in summary.get("top_k", []):
             if set(row["per_task"]) == tasks:
-                known[(row["trial"], scfg.top_k_episodes)] = row["per_task"]
+                known[(row["trial"], scfg.top_k_episodes)] = (
+                    row["per_task"],
+                    row.get("diagnostics", {}),
+                )
     return known
 
 
@@ -337,6 +347,37 @@ def _fmt(value: float | None) -> str:
     return "—" if value is None else f"{value:.2f}"
 
 
+_UNITS = {"goal_distance": ("mm", 1000.0), "goal_angle": ("°", 180.0 / math.pi)}
+
+
+def _why_lines(designs: list[Design], tasks: tuple[str, ...]) -> list[str]:
+    """A table of why episodes fail: per design and task, the median final and smallest terms."""
+    rows = []
+    for d in designs:
+        for task in tasks:
+            why = d.diagnostics.get(task)
+            if not why:
+                continue
+            cells = []
+            for key in sorted(why.get("final", {})):
+                unit, factor = _UNITS.get(key, ("", 1.0))
+                final, smallest = why["final"][key], why.get("smallest", {}).get(key)
+                low = "" if smallest is None else f" (smallest {smallest * factor:.3g})"
+                cells.append(f"{key} {final * factor:.3g}{unit}{low}")
+            rows.append(f"| {d.name} | {task} | {'; '.join(cells)} |")
+    if not rows:
+        return []
+    return [
+        "",
+        "Why episodes fail: the median over the episodes of each task term at the last step, and "
+        "of the smallest value it took (reach: distance and angle to the goal).",
+        "",
+        "| design | task | median final (smallest) |",
+        "|---|---|---|",
+        *rows,
+    ]
+
+
 def _markdown(
     cfg: ReportConfig,
     scfg: SearchConfig,
@@ -374,6 +415,7 @@ def _markdown(
         cells = " | ".join(d.cell(t) for t in tasks)
         trial = "—" if d.trial is None else str(d.trial)
         lines.append(f"| {d.name} | {trial} | {cells} | {d.mean:.2f} | {_fmt(d.search_value)} |")
+    lines += _why_lines([human, *top], tasks)
     same = best.trial is not None and best.trial == human.trial
     deltas = ", ".join(f"{k} {v:+.3f}" for k, v in best.morph.to_dict().items())
     lines += [

@@ -25,7 +25,7 @@ import tyro
 from tqdm import tqdm
 
 from morphgym import DELTA_RANGES, LINKS, Morphology
-from optimize.evaluate import HELD_OUT_SEED, evaluate
+from optimize.evaluate import HELD_OUT_SEED, EvalResult, evaluate
 
 TASK_GROUPS: dict[str, tuple[str, ...]] = {
     "reach": ("reach",),
@@ -135,8 +135,8 @@ def open_study(cfg: SearchConfig) -> optuna.Study:
     )
 
 
-def surrogate(cfg: SearchConfig, morph: Morphology, episodes: int) -> dict[str, float]:
-    """Success rate per task of the configured policy (or expert) on one design."""
+def surrogate_results(cfg: SearchConfig, morph: Morphology, episodes: int) -> dict[str, EvalResult]:
+    """The evaluation per task of the configured policy (or expert) on one design."""
     policy = None if cfg.policy is None else str(cfg.policy)
     return {
         task: evaluate(
@@ -151,17 +151,27 @@ def surrogate(cfg: SearchConfig, morph: Morphology, episodes: int) -> dict[str, 
             image_size=cfg.image_size,
             backend=cfg.backend,
             precision=cfg.precision,
-        ).success_rate
+        )
         for task in TASK_GROUPS[cfg.task]
     }
+
+
+def surrogate(cfg: SearchConfig, morph: Morphology, episodes: int) -> dict[str, float]:
+    """Success rate per task of the configured policy (or expert) on one design."""
+    return {t: r.success_rate for t, r in surrogate_results(cfg, morph, episodes).items()}
 
 
 def _score(cfg: SearchConfig, deltas: dict[str, float], objective: Objective | None) -> dict:
     morph = Morphology.from_any(deltas)
     if objective is not None:
-        return {"value": float(objective(morph)), "per_task": {}}
-    per_task = surrogate(cfg, morph, cfg.episodes)
-    return {"value": float(np.mean(list(per_task.values()))), "per_task": per_task}
+        return {"value": float(objective(morph)), "per_task": {}, "diagnostics": {}}
+    results = surrogate_results(cfg, morph, cfg.episodes)
+    per_task = {t: r.success_rate for t, r in results.items()}
+    return {
+        "value": float(np.mean(list(per_task.values()))),
+        "per_task": per_task,
+        "diagnostics": {t: r.diagnostics() for t, r in results.items()},
+    }
 
 
 def _suggest(trial: optuna.Trial) -> dict[str, float]:
@@ -211,6 +221,7 @@ def search(cfg: SearchConfig, objective: Objective | None = None) -> dict[str, A
                     study.tell(trial, state=optuna.trial.TrialState.FAIL)
                 else:
                     trial.set_user_attr("per_task", result["per_task"])
+                    trial.set_user_attr("diagnostics", result["diagnostics"])
                     study.tell(trial, result["value"])
                 bar.update()
                 best = (
@@ -254,8 +265,11 @@ def summarize(
     rows = []
     for trial in complete[: cfg.top_k]:
         morph = Morphology.from_any({k: trial.params[k] for k in LINKS})
+        diagnostics: dict[str, Any] = {}
         if objective is None:
-            per_task = surrogate(cfg, morph, cfg.top_k_episodes)
+            results = surrogate_results(cfg, morph, cfg.top_k_episodes)
+            per_task = {t: r.success_rate for t, r in results.items()}
+            diagnostics = {t: r.diagnostics() for t, r in results.items()}
             value = float(np.mean(list(per_task.values())))
         else:
             per_task, value = {}, float(objective(morph))
@@ -265,6 +279,7 @@ def summarize(
                 "search_value": trial.value,
                 "value": value,
                 "per_task": per_task,
+                "diagnostics": diagnostics,
                 "morph": morph.to_dict(),
                 "lengths": morph.lengths(),
             }
@@ -283,6 +298,7 @@ def summarize(
             "trial": human.number,
             "value": human.value,
             "per_task": human.user_attrs.get("per_task", {}),
+            "diagnostics": human.user_attrs.get("diagnostics", {}),
         },
         "top_k": rows,
         "best": rows[0] if rows else None,

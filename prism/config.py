@@ -46,6 +46,13 @@ class ModelConfig:
     (5 conv layers, 32–256 channels with GroupNorm; for a GPU) or `keypoint` (3 conv layers of 32
     channels at half resolution, then a spatial soft-argmax of 32 keypoints: keeps where things are
     in the image)."""
+    coord_channels: bool = False
+    """CoordConv: give encoder R's first convolution two more input channels, the pixel's x and y
+    (Liu et al. 2018), so that it can say *where* the hand is. Beyond the paper."""
+    onboard_goal: bool = True
+    """Encoder R reads the goal pose numbers (the paper's footnote: for reach o_t holds E^goal).
+    False leaves the goal to the image (reach draws a marker at it): a unique goal vector per
+    episode lets R key a demonstration on it instead of reading the hand. Beyond the paper."""
     embed_dim: int = 64
     """Width of the unit embeddings z_R and z_P."""
     morph_dim: int = 16

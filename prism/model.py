@@ -75,9 +75,32 @@ class SpatialSoftArgmax(nn.Module):
         return torch.cat([x, y], dim=-1)
 
 
-def _conv_stack(layers: list[tuple[int, int, int]], norm: bool) -> tuple[list[nn.Module], int]:
-    convs: list[nn.Module] = []
-    channels = 3
+class AddCoords(nn.Module):
+    """CoordConv (Liu et al. 2018): appends two channels, x and y ∈ [-scale, scale], to the image.
+
+    Plain convolutions are translation-equivariant and regress image coordinates poorly; the two
+    channels let the first layer know where it is. `scale` is 1 for the training path's centred
+    image and 255 in `ImageEncoder.pixel_cnn`, whose first convolution divides everything by 255.
+    """
+
+    def __init__(self, scale: float = 1.0) -> None:
+        super().__init__()
+        self.scale = scale
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, C, H, W) → (B, C + 2, H, W)."""
+        b, _, h, w = image.shape
+        ys = torch.linspace(-self.scale, self.scale, h, device=image.device, dtype=image.dtype)
+        xs = torch.linspace(-self.scale, self.scale, w, device=image.device, dtype=image.dtype)
+        grid = torch.stack(torch.meshgrid(xs, ys, indexing="xy")).expand(b, 2, h, w)
+        return torch.cat([image, grid.contiguous(memory_format=torch.channels_last)], dim=1)
+
+
+def _conv_stack(
+    layers: list[tuple[int, int, int]], norm: bool, coords: bool = False
+) -> tuple[list[nn.Module], int]:
+    convs: list[nn.Module] = [AddCoords()] if coords else []
+    channels = 5 if coords else 3
     for out, kernel, stride in layers:
         convs.append(nn.Conv2d(channels, out, kernel, stride, padding=kernel // 2))
         if norm:
@@ -94,15 +117,17 @@ class ImageEncoder(nn.Module):
     one-hot lets one network serve every task.
     """
 
-    def __init__(self, cnn: ImageEncoderName, hidden: int, embed: int) -> None:
+    def __init__(
+        self, cnn: ImageEncoderName, hidden: int, embed: int, coords: bool = False
+    ) -> None:
         super().__init__()
         if cnn == "keypoint":
-            convs, channels = _conv_stack(_KEYPOINT_LAYERS, norm=False)
+            convs, channels = _conv_stack(_KEYPOINT_LAYERS, norm=False, coords=coords)
             convs += [nn.Conv2d(channels, _KEYPOINTS, 1), SpatialSoftArgmax()]
             width = 2 * _KEYPOINTS
         else:
             layers, norm = _CNN_LAYERS[cnn]
-            convs, channels = _conv_stack(layers, norm)
+            convs, channels = _conv_stack(layers, norm, coords)
             convs += [nn.AdaptiveAvgPool2d(_POOLED), nn.Flatten()]
             width = channels * _POOLED**2
         self.cnn = nn.Sequential(*convs)
@@ -129,7 +154,9 @@ class ImageEncoder(nn.Module):
         The ReLUs work in place. The copy does not follow later changes to the weights.
         """
         cnn = copy.deepcopy(self.cnn)
-        first = cnn[0]
+        if isinstance(cnn[0], AddCoords):
+            cnn[0].scale = 255.0  # the coordinates pass the division by 255 unchanged
+        first = cnn[1] if isinstance(cnn[0], AddCoords) else cnn[0]
         if not isinstance(first, nn.Conv2d):
             raise TypeError(f"the CNN starts with {type(first).__name__}, not a convolution")
         with torch.no_grad():
@@ -154,7 +181,7 @@ class MagicModel(nn.Module):
         self.cfg = cfg
         self.normalizer = Normalizer(stats)
         h = cfg.hidden_dim
-        self.onboard_encoder = ImageEncoder(cfg.image_encoder, h, cfg.embed_dim)
+        self.onboard_encoder = ImageEncoder(cfg.image_encoder, h, cfg.embed_dim, cfg.coord_channels)
         self.privileged_encoder = mlp([PRIVILEGED_DIM + TASK_DIM, h, h, cfg.embed_dim])
         self.morph_encoder = mlp([MORPH_DIM, h, cfg.morph_dim])
         self.head = mlp([cfg.embed_dim + cfg.morph_dim, h, h, ACTION_DIM])
@@ -197,9 +224,14 @@ class MagicModel(nn.Module):
                 out[key] = standardise(out[key].float())
         return out
 
+    def onboard_goal(self, inputs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """The goal as encoder R reads it: zeros (the mean pose) without `model.onboard_goal`."""
+        goal = inputs["goal"]
+        return goal if self.cfg.onboard_goal else torch.zeros_like(goal)
+
     def encode_onboard(self, inputs: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """z_R (B, D) from prepared `image`, `goal`, `task`."""
-        return self.onboard_encoder(inputs["image"], inputs["goal"], inputs["task"])
+        return self.onboard_encoder(inputs["image"], self.onboard_goal(inputs), inputs["task"])
 
     def encode_privileged(self, inputs: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """z_P (B, D) from prepared `privileged`, `task`."""

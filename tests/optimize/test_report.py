@@ -59,6 +59,9 @@ def test_report_from_tiny_study(tiny_study, tmp_path):
         assert frame.shape == (480, 1120, 3) and frame.std() > 0
     numbers = json.loads((tmp_path / "report.json").read_text())
     assert numbers["designs"][0]["per_task"]["reach"]["episodes"] == 2  # reused, not re-run
+    # Why episodes fail, from the search's own evaluations: the expert ends within 3 cm.
+    row = next(r for r in text.splitlines() if r.startswith("| human | reach | goal_angle"))
+    assert float(row.split("goal_distance ")[1].split("mm")[0]) < 30
 
 
 def test_report_reevaluates_on_paired_seeds(tmp_path):

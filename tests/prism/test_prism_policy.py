@@ -19,6 +19,7 @@ from prism import (
     PRISMConfig,
     PrismDataset,
 )
+from prism.model import AddCoords
 
 
 @pytest.fixture(scope="module")
@@ -88,15 +89,22 @@ def _training_path(model: MagicModel, obs: dict) -> np.ndarray:
         return model.to_env_action(model.policy(z, model.encode_morph(inputs))).numpy()
 
 
-@pytest.mark.parametrize("encoder", ["small", "wide", "keypoint"])
+@pytest.mark.parametrize(
+    ("encoder", "coords"),
+    [("small", False), ("wide", False), ("keypoint", False), ("small", True), ("keypoint", True)],
+)
 @pytest.mark.parametrize("size", [32, 150])
-def test_act_computes_what_training_computes(dataset_dir: Path, encoder: str, size: int) -> None:
+def test_act_computes_what_training_computes(
+    dataset_dir: Path, encoder: str, coords: bool, size: int
+) -> None:
     """`act` feeds raw pixels to `ImageEncoder.pixel_cnn` (first conv scaled by 1/255, centred
-    input): the same actions as the training path, borders (zero padding) included."""
+    input, CoordConv channels scaled by 255): the same actions as the training path, borders
+    (zero padding) included."""
     torch.manual_seed(1)
     stats = PrismDataset(dataset_dir).statistics()
     stats = type(stats)(**{**stats.__dict__, "image_size": size})
-    model = MagicModel(ModelConfig(image_encoder=encoder, hidden_dim=32), stats).eval()
+    cfg = ModelConfig(image_encoder=encoder, hidden_dim=32, coord_channels=coords)
+    model = MagicModel(cfg, stats).eval()
     obs = random_observation(batch=4, image_size=size, seed=3)
     actions = Policy(model, PRISMConfig()).act(obs)
     np.testing.assert_allclose(actions, _training_path(model, obs), atol=2e-5, rtol=0)
@@ -175,6 +183,15 @@ def test_wide_encoder_gives_unit_embeddings(dataset_dir: Path) -> None:
     torch.testing.assert_close(model.encode_onboard(inputs).norm(dim=-1), torch.ones(2))
     widths = [m.out_channels for m in model.onboard_encoder.modules() if isinstance(m, nn.Conv2d)]
     assert widths == [32, 64, 128, 256, 256]
+
+
+def test_coord_channels_tell_the_first_layer_where_it_is() -> None:
+    """AddCoords appends x (left −1 … right +1) and y (top −1 … bottom +1) to a (B, 3, H, W) image."""
+    out = AddCoords()(torch.zeros(2, 3, 4, 5))
+    assert out.shape == (2, 5, 4, 5)
+    np.testing.assert_allclose(out[0, 3, 0].numpy(), np.linspace(-1, 1, 5), atol=1e-6)
+    np.testing.assert_allclose(out[1, 4, :, 0].numpy(), np.linspace(-1, 1, 4), atol=1e-6)
+    np.testing.assert_array_equal(out[:, :3].numpy(), 0.0)
 
 
 def test_keypoint_encoder_finds_where_a_feature_is(dataset_dir: Path) -> None:
