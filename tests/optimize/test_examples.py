@@ -1,6 +1,8 @@
 """The notebook-style example runs top to bottom, as a script, at its own (tiny) sizes."""
 
+import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -29,3 +31,27 @@ def test_train_in_notebook_runs(tmp_path):
     assert out.count("success ") == 2, out
     assert (tmp_path / "runs/notebook/policy/checkpoint.pt").exists()
     assert (tmp_path / "runs/notebook/data").is_dir()
+
+
+def test_onboard_reach_experiment_writes_its_results(tmp_path):
+    """`exp_onboard_reach.py --scale tiny`: collection, training, held-out scores, md/json/png and
+    the issue's last line; a rerun resumes everything from disk."""
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    command = [sys.executable, str(EXAMPLES / "exp_onboard_reach.py"), "--scale", "tiny"]
+    command += ["--runs", str(tmp_path), "--eval-seed", "1000007"]
+    first = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stderr[-3000:]
+    last = first.stdout.strip().splitlines()[-1]
+    assert re.fullmatch(
+        r"onboard reach: human \d\.\d{3} random \d\.\d{3} privileged \d\.\d{3}", last
+    )
+    results = json.loads((tmp_path / "results" / "onboard_reach.json").read_text())
+    [row] = results["rows"]
+    assert row["arm"] == "paper" and results["eval_seed"] == 1000007
+    assert row["human"]["episodes"] == 2 and row["random"]["episodes"] == 2  # 1 design × 2
+    assert row["human"]["final_distance_mm"] > 0  # the diagnostics reach the table
+    assert "| paper | 0 |" in (tmp_path / "results" / "onboard_reach.md").read_text()
+    assert (tmp_path / "results" / "onboard_reach.png").stat().st_size > 1000
+    again = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0 and "training" not in again.stdout  # resumed: nothing retrained
+    assert again.stdout.strip().splitlines()[-1] == last
