@@ -23,14 +23,16 @@ for _task in ("pick", "place", "close"):
     TARGETS[(_task, "human")], TARGETS[(_task, "random")] = 0.90, 0.60
 
 
-def run_case(task: str, morph: str, seeds: list[int]) -> list[tuple[int, str | None]]:
+def run_case(
+    task: str, morph: str, seeds: list[int], schedule: str = "fast"
+) -> list[tuple[int, str | None]]:
     import gymnasium as gym
 
     import morphgym
     from morphgym.collect import parse_morph, run_episode
 
     env = gym.make(morphgym.ENV_IDS[task], morph=parse_morph(morph), image_size=32)
-    expert = morphgym.make_expert(env)
+    expert = morphgym.make_expert(env, rotation_schedule=schedule)  # type: ignore[arg-type]
     out = []
     for seed in seeds:
         episode, _ = run_episode(env, expert, seed)
@@ -45,8 +47,10 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", type=Path, default=Path("bench/results/expert_quality.json"))
+    parser.add_argument("--rotation-schedule", choices=["fast", "slerp"], default="fast")
+    parser.add_argument("--tasks", nargs="+", default=["reach", "pick", "place", "close"])
     args = parser.parse_args()
-    cases = [(t, m) for t in ("reach", "pick", "place", "close") for m in ("human", "random")]
+    cases = [(t, m) for t in args.tasks for m in ("human", "random")]
     chunks = 4
     t0 = time.perf_counter()
     results: dict[tuple[str, str], list] = collections.defaultdict(list)
@@ -55,7 +59,9 @@ def main() -> None:
         for task, morph in cases:
             seeds = list(range(args.episodes))
             for c in range(chunks):
-                futures[pool.submit(run_case, task, morph, seeds[c::chunks])] = (task, morph)
+                chunk = seeds[c::chunks]
+                future = pool.submit(run_case, task, morph, chunk, args.rotation_schedule)
+                futures[future] = (task, morph)
         for future in cf.as_completed(futures):
             results[futures[future]] += future.result()
     wall = time.perf_counter() - t0

@@ -77,6 +77,10 @@ class CollectConfig:
     noise_rot: Annotated[
         float, tyro.conf.arg(help="DART: std of the executed rotation's noise per axis [rad]")
     ] = 0.0
+    rotation_schedule: Annotated[
+        Literal["fast", "slerp"],
+        tyro.conf.arg(help="expert's turn: fast (at once) or slerp (spread along the approach)"),
+    ] = "fast"
     kick_prob: Annotated[
         float, tyro.conf.arg(help="DART: chance per step of a kick of 4 x the noise instead")
     ] = 0.0
@@ -104,9 +108,13 @@ class CollectConfig:
     def dataset_key(self) -> dict[str, Any]:
         """The settings that define the episodes; a rerun into the same folder must match.
 
-        The noise settings join only when set, so that a noise-free folder keeps its key."""
+        The noise settings and a rotation schedule other than ``fast`` join only when set, so
+        that an older folder keeps its key."""
         key = {k: getattr(self, k) for k in ("task", "morph", "seed", "image_size", "unit_size")}
-        return key | {k: getattr(self, k) for k in NOISE_FIELDS if getattr(self, k)}
+        key |= {k: getattr(self, k) for k in NOISE_FIELDS if getattr(self, k)}
+        if self.rotation_schedule != "fast":
+            key["rotation_schedule"] = self.rotation_schedule
+        return key
 
 
 def parse_morph(spec: str) -> Morphology | str:
@@ -128,11 +136,13 @@ def parse_morph(spec: str) -> Morphology | str:
 _ENVS: dict[tuple, tuple[gym.Env, Any]] = {}  # per worker process: env and expert, built once
 
 
-def _env_and_expert(task: str, morph: str, image_size: int) -> tuple[gym.Env, Any]:
-    key = (task, morph, image_size)
+def _env_and_expert(
+    task: str, morph: str, image_size: int, schedule: str = "fast"
+) -> tuple[gym.Env, Any]:
+    key = (task, morph, image_size, schedule)
     if key not in _ENVS:
         env = gym.make(ENV_IDS[task], morph=parse_morph(morph), image_size=image_size)
-        _ENVS[key] = (env, make_expert(env))
+        _ENVS[key] = (env, make_expert(env, schedule))  # type: ignore[arg-type]
     return _ENVS[key]
 
 
@@ -182,7 +192,12 @@ def run_episode(
 
 def run_unit(cfg_key: dict[str, Any], unit: int, out: str) -> dict[str, Any]:
     """Runs the attempts of work unit ``unit`` and writes its shard; returns its statistics."""
-    env, expert = _env_and_expert(cfg_key["task"], cfg_key["morph"], cfg_key["image_size"])
+    env, expert = _env_and_expert(
+        cfg_key["task"],
+        cfg_key["morph"],
+        cfg_key["image_size"],
+        cfg_key.get("rotation_schedule", "fast"),
+    )
     first = cfg_key["seed"] + unit * cfg_key["unit_size"]
     kept, attempts, steps, t0 = [], [], 0, time.perf_counter()
     for seed in range(first, first + cfg_key["unit_size"]):

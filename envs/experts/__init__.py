@@ -5,7 +5,14 @@ from __future__ import annotations
 import gymnasium as gym
 
 from morphgym.errors import EnvConfigError
-from morphgym.experts.base import FAILURE_REASONS, Expert, ExpertResult, Waypoint
+from morphgym.experts.base import (
+    FAILURE_REASONS,
+    ROTATION_SCHEDULES,
+    Expert,
+    ExpertResult,
+    RotationSchedule,
+    Waypoint,
+)
 from morphgym.experts.close import CloseExpert
 from morphgym.experts.pick import PickExpert
 from morphgym.experts.place import PlaceExpert
@@ -19,14 +26,29 @@ EXPERTS: dict[str, type[Expert]] = {
 }
 
 
-def make_expert(env: gym.Env) -> Expert:
-    """The scripted expert for ``env``'s task (any wrapper of a ``MorphEnv``)."""
+def make_expert(env: gym.Env, rotation_schedule: RotationSchedule = "fast") -> Expert:
+    """The scripted expert for ``env``'s task (any wrapper of a ``MorphEnv``).
+
+    Args:
+        env: the env.
+        rotation_schedule: ``fast`` turns the gripper at up to ``Expert.rotation_speed`` per step
+            from the first step; ``slerp`` spreads the turn along the approach.
+    """
     task = getattr(env.unwrapped, "task_name", None)
     if task not in EXPERTS:
         raise EnvConfigError(
             f"no expert for {env!r}: expected a morphgym env, task one of {list(EXPERTS)}"
         )
-    return EXPERTS[task](env)
+    return EXPERTS[task](env, rotation_schedule)
 
 
-__all__ = ["EXPERTS", "FAILURE_REASONS", "Expert", "ExpertResult", "Waypoint", "make_expert"]
+__all__ = [
+    "EXPERTS",
+    "FAILURE_REASONS",
+    "ROTATION_SCHEDULES",
+    "Expert",
+    "ExpertResult",
+    "RotationSchedule",
+    "Waypoint",
+    "make_expert",
+]

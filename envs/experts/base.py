@@ -23,6 +23,8 @@ if TYPE_CHECKING:
 
     from morphgym.env import MorphEnv
 
+RotationSchedule = Literal["fast", "slerp"]
+ROTATION_SCHEDULES: tuple[str, ...] = ("fast", "slerp")
 FailureReason = Literal["unreachable", "ik_limit", "collision", "grasp_slip", "timeout"]
 FAILURE_REASONS: tuple[str, ...] = ("unreachable", "ik_limit", "collision", "grasp_slip", "timeout")
 STAY = 10**6  # hold time of a final waypoint: stay there until the episode ends
@@ -69,8 +71,16 @@ class Expert(abc.ABC):
     ``act(obs)`` each step."""
 
     rotation_speed = 0.15  # largest rotation per step [rad]
+    # With "slerp", the turn per step is at least this share of the largest one, so that a pose
+    # reached in position still turns (and a short approach does not turn at a crawl).
+    slerp_floor = 0.2
 
-    def __init__(self, env: gym.Env) -> None:
+    def __init__(self, env: gym.Env, rotation_schedule: RotationSchedule = "fast") -> None:
+        if rotation_schedule not in ROTATION_SCHEDULES:
+            raise ValueError(
+                f"rotation_schedule={rotation_schedule!r} is not one of {list(ROTATION_SCHEDULES)}"
+            )
+        self.rotation_schedule = rotation_schedule
         self.env: MorphEnv = env.unwrapped  # type: ignore[assignment]
         self.plan: list[Waypoint] = []
         self.result = ExpertResult()
@@ -123,7 +133,16 @@ class Expert(abc.ABC):
             delta *= wp.speed / dist
         cmd_quat = cmd.rotation().wxyz
         rot = quat_mul(wp.quat, quat_conj(cmd_quat))
-        rot = shorten_rotation(rot if rot[0] >= 0 else -rot, self.rotation_speed)
+        rot = rot if rot[0] >= 0 else -rot
+        max_turn = self.rotation_speed
+        if self.rotation_schedule == "slerp" and dist > wp.speed:
+            # Orientation progresses with translation, as a planner interpolates (slerps) it
+            # along the path: this step's share of the remaining turn is its share of the
+            # remaining distance, so the turn is spread over the approach.
+            angle = 2.0 * float(np.arccos(np.clip(rot[0], -1.0, 1.0)))
+            share = max(wp.speed / dist, self.slerp_floor)
+            max_turn = min(self.rotation_speed, share * angle)
+        rot = shorten_rotation(rot, max_turn)
         return np.concatenate([delta, rot, [wp.finger]]).astype(np.float32)
 
     def check_grasp(self) -> None:  # noqa: B027 - an optional hook, empty by default

@@ -52,3 +52,18 @@ def test_make_expert_rejects_other_envs():
     """make_expert names what it expected when given a foreign env."""
     with pytest.raises(ValueError, match="expected a morphgym env"):
         make_expert(gym.make("CartPole-v1"))
+
+
+def test_slerp_schedule_spreads_the_turn_along_the_approach():
+    """With `slerp` the reach expert still succeeds, and turns less per step early on than `fast`."""
+    env = gym.make("MorphReach-v0", image_size=32)
+    turns = {}
+    for schedule in ("fast", "slerp"):
+        expert = make_expert(env, rotation_schedule=schedule)
+        info, actions = run_episode(env, expert, seed=4)
+        assert info["is_success"], (schedule, expert.result)
+        turns[schedule] = 2 * np.arccos(np.clip(np.abs(actions[:, 3]), 0, 1))  # [rad] per step
+    assert turns["fast"][0] > turns["slerp"][0] > 0  # the first step turns, but less
+    assert turns["slerp"].max() <= 0.15 + 1e-6
+    with pytest.raises(ValueError, match="'spin'"):
+        make_expert(env, rotation_schedule="spin")
