@@ -10,6 +10,7 @@ if sys.platform.startswith("linux") and "MUJOCO_GL" not in os.environ:
     os.environ["MUJOCO_GL"] = "egl"
 
 from morphgym.constants import BASE_LENGTHS, DELTA_RANGES, LINKS
+from morphgym.env import MorphEnv
 from morphgym.errors import (
     ActionError,
     EnvConfigError,
@@ -34,6 +35,7 @@ __all__ = [
     "ActionError",
     "EnvConfigError",
     "Expert",
+    "MorphEnv",
     "MorphgymError",
     "Morphology",
     "MorphologyError",

@@ -26,6 +26,8 @@ class Morphology:
 
     All zeros is the human-expert design. Every field must lie in its range of ``DELTA_RANGES``
     (inclusive); anything else raises ``MorphologyError`` (a ``ValueError``) naming the link and range.
+    The constructor takes the deltas by link name; :meth:`from_any` builds one from a sequence of
+    seven numbers (link order), a dict by link name or another Morphology.
     """
 
     torso: float = 0.0
@@ -42,6 +44,15 @@ class Morphology:
             try:
                 value = float(raw)
             except (TypeError, ValueError):
+                # Morphology([0.1] * 7) lands the whole design in the first field, torso.
+                design = isinstance(raw, (Morphology, Mapping, Sequence, np.ndarray))
+                if design and not isinstance(raw, (str, bytes)):
+                    raise MorphologyError(
+                        "Morphology(...) takes one delta [m] per link as a keyword (e.g. "
+                        f"Morphology(bicep=0.2)), got {link}={raw!r}; for a sequence of "
+                        f"{len(LINKS)} numbers, a dict or another Morphology use "
+                        "Morphology.from_any(...)"
+                    ) from None
                 raise MorphologyError(
                     f"{link} delta must be a number in {_range_text(link)}, got {raw!r}"
                 ) from None

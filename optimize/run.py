@@ -20,7 +20,7 @@ from typing import Annotated, Any, Literal
 
 import tyro
 
-from morphgym import TASKS
+from morphgym import TASKS, MorphgymError
 
 Stage = Literal["collect", "train", "search", "report"]
 
@@ -276,5 +276,14 @@ def report_stage(cfg: RunConfig, search_dir: Path, timer: _Timer) -> None:
 def main(argv: list[str] | None = None) -> int:
     base, rest = _split_config(list(sys.argv[1:] if argv is None else argv))
     cfg = tyro.cli(RunConfig, args=rest, default=base, prog="magic run")
-    run(cfg)
+    # After parsing, so that --help stays fast; every run imports both in its stages anyway.
+    from optimize.search import SearchError
+    from prism import PrismError
+
+    try:
+        run(cfg)
+    except (MorphgymError, PrismError, SearchError) as exc:
+        # One line and status 2, as magic train and magic optimize print their errors.
+        print(f"magic run: error: {exc}", file=sys.stderr)
+        return 2
     return 0

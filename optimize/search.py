@@ -13,6 +13,8 @@ import concurrent.futures as cf
 import dataclasses
 import json
 import multiprocessing as mp
+import os
+import sys
 import time
 import traceback
 from collections.abc import Callable
@@ -33,6 +35,10 @@ TASK_GROUPS: dict[str, tuple[str, ...]] = {
     "all": ("reach", "pick", "place", "close"),
 }
 Objective = Callable[[Morphology], float]
+
+
+class SearchError(ValueError):
+    """A policy, storage or study the search cannot work from."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,16 +121,51 @@ def _vizier_sampler(seed: int) -> optuna.samplers.BaseSampler:
     return VizierSampler("DEFAULT", seed=seed)
 
 
-def study_storage(cfg: SearchConfig) -> Any:
-    """The Optuna storage of ``cfg``: its URL, or the journal file ``study.journal`` in ``cfg.out``."""
+def study_storage(cfg: SearchConfig) -> optuna.storages.BaseStorage:
+    """The Optuna storage of ``cfg``: its URL, or the journal file ``study.journal`` in ``cfg.out``.
+
+    Raises:
+        SearchError: the URL does not parse, names an SQLite file in a missing folder, or cannot
+            be opened (no driver, no server); the message shows the URL without its password.
+    """
     if cfg.storage is not None:
-        return cfg.storage
+        return _rdb_storage(cfg.storage)
     backend = optuna.storages.journal.JournalFileBackend(str(cfg.out / "study.journal"))
     return optuna.storages.JournalStorage(backend)
 
 
+def _rdb_storage(url: str) -> optuna.storages.RDBStorage:
+    # Lazy: SQLAlchemy is only needed for a storage URL, and Optuna itself imports it lazily.
+    import sqlalchemy
+
+    try:
+        parsed = sqlalchemy.engine.make_url(url)
+    except sqlalchemy.exc.ArgumentError:
+        raise SearchError(
+            f"storage {url!r} is not a database URL; expected e.g. sqlite:///runs/search/study.db "
+            "or postgresql://user@host/db"
+        ) from None
+    shown = parsed.render_as_string(hide_password=True)
+    if parsed.get_backend_name() == "sqlite" and parsed.database not in (None, "", ":memory:"):
+        folder = Path(parsed.database).parent
+        if not folder.is_dir():
+            raise SearchError(
+                f"storage {shown!r}: the folder {str(folder)!r} of its database file does not "
+                "exist; create it or choose another path"
+            )
+    try:
+        return optuna.storages.RDBStorage(url)
+    except (sqlalchemy.exc.SQLAlchemyError, ImportError) as exc:
+        reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise SearchError(f"storage {shown!r} cannot be opened: {reason}") from None
+
+
 def open_study(cfg: SearchConfig) -> optuna.Study:
-    """Creates or loads the study named ``cfg.study`` in its storage."""
+    """Creates or loads the study named ``cfg.study`` in its storage.
+
+    Raises:
+        SearchError: the storage cannot be opened (see :func:`study_storage`).
+    """
     cfg.out.mkdir(parents=True, exist_ok=True)
     return optuna.create_study(
         study_name=cfg.study,
@@ -183,7 +224,14 @@ def search(cfg: SearchConfig, objective: Objective | None = None) -> dict[str, A
 
     ``objective`` replaces the surrogate (a function of the design; used by tests and for cheap
     objectives); it must be picklable when ``parallel > 1``.
+
+    Raises:
+        SearchError: the policy path is missing or unreadable (before the study opens), the
+            storage cannot be opened, or no trial of the study completed (``best.json`` is still
+            written; the message holds the first failed trial's error).
     """
+    if cfg.policy is not None:
+        _check_policy(cfg.policy)
     study = open_study(cfg)
     # What the report needs to re-evaluate and replay designs; the storage URL may hold a password.
     policy = None if cfg.policy is None else str(cfg.policy.resolve())
@@ -234,7 +282,32 @@ def search(cfg: SearchConfig, objective: Objective | None = None) -> dict[str, A
                     designs_per_min=f"{bar.n / ((time.perf_counter() - t0) / 60):.1f}",
                 )
     bar.close()
-    return summarize(cfg, study, objective)
+    summary = summarize(cfg, study, objective)
+    if summary["complete"] == 0:
+        raise SearchError(_no_trial_completed(cfg, study))
+    return summary
+
+
+def _check_policy(path: Path) -> None:
+    """Refuses a missing or unreadable policy before the study opens: every trial would fail on it."""
+    expected = "pass a PRISM run folder or checkpoint file (the --out of magic train)"
+    if not path.exists():
+        raise SearchError(f"policy {str(path)!r} does not exist; {expected}")
+    if not os.access(path, os.R_OK | (os.X_OK if path.is_dir() else 0)):
+        raise SearchError(f"policy {str(path)!r} is not readable by this user; {expected}")
+
+
+def _no_trial_completed(cfg: SearchConfig, study: optuna.Study) -> str:
+    """One line on a study whose finished trials all failed: how many, and the first one's error."""
+    failed = [t for t in study.trials if t.state == optuna.trial.TrialState.FAIL]
+    if not failed:
+        return f"study {cfg.study!r} has no complete trial and no failed one ({len(study.trials)} trials)"
+    error = failed[0].user_attrs.get("error", "").strip()
+    cause = error.splitlines()[-1] if error else "no error recorded"
+    return (
+        f"all {len(failed)} trial(s) of study {cfg.study!r} failed; trial {failed[0].number} "
+        f"raised {cause} (full traceback: the trial's user attribute 'error')"
+    )
 
 
 class _Inline:
@@ -314,5 +387,9 @@ def summarize(
 
 def main(argv: list[str] | None = None) -> int:
     cfg = tyro.cli(SearchConfig, args=argv, prog="magic optimize")
-    search(cfg)
+    try:
+        search(cfg)
+    except SearchError as exc:
+        print(f"magic optimize: error: {exc}", file=sys.stderr)
+        return 2
     return 0

@@ -1,6 +1,7 @@
 """The morphology contract of DESIGN.md."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -77,3 +78,17 @@ def test_frozen():
     """A Morphology cannot be changed in place."""
     with pytest.raises(AttributeError):
         Morphology().torso = 0.1  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    "value", [[0.1] * 7, np.zeros(7), {"bicep": 0.2}, Morphology(bicep=0.2)], ids=type
+)
+def test_positional_design_points_to_from_any(value):
+    """Morphology(<a whole design>) names the value and points to Morphology.from_any."""
+    with pytest.raises(
+        MorphologyError,
+        match=rf"^Morphology\(\.\.\.\) takes one delta \[m\] per link as a keyword .* got "
+        rf"torso={re.escape(repr(value))}; for a sequence of 7 numbers, a dict or another "
+        r"Morphology use Morphology\.from_any\(\.\.\.\)$",
+    ):
+        Morphology(value)  # type: ignore[arg-type]

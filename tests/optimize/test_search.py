@@ -1,5 +1,6 @@
 """The surrogate evaluator and the morphology search."""
 
+import json
 import os
 import signal
 import subprocess
@@ -12,7 +13,7 @@ import pytest
 
 from morphgym import DELTA_RANGES, LINKS, Morphology
 from optimize.evaluate import evaluate
-from optimize.search import SearchConfig, open_study, search
+from optimize.search import SearchConfig, SearchError, open_study, search, study_storage
 
 TARGET = np.array([0.1, 0.2, 0.3, 0.0, -0.1, 0.1, 0.05])
 
@@ -145,3 +146,46 @@ def test_vizier_sampler_names_its_extra_when_missing():
             make_sampler("vizier", 0)
     else:
         pytest.skip("vizier is installed here")
+
+
+def crash(morph: Morphology) -> float:
+    """Fails on every design."""
+    raise RuntimeError(f"simulated crash at bicep {morph.bicep}")
+
+
+def test_study_without_a_complete_trial_raises(tmp_path):
+    """When every trial fails, search writes best.json and raises with the first trial's error."""
+    cfg = SearchConfig(objective="expert", budget=3, out=tmp_path, sampler="random")
+    with pytest.raises(
+        SearchError,
+        match=r"^all 3 trial\(s\) of study 'magic' failed; trial 0 raised "
+        r"RuntimeError: simulated crash at bicep 0\.0 ",
+    ):
+        search(cfg, objective=crash)
+    best = json.loads((tmp_path / "best.json").read_text())
+    assert (best["complete"], best["failed"], best["best"]) == (0, 3, None)
+
+
+def test_sqlite_storage_runs_and_resumes(tmp_path):
+    """An SQLite URL in an existing folder holds the study; a rerun keeps its trials."""
+    url = f"sqlite:///{tmp_path}/study.db"
+    cfg = SearchConfig(objective="expert", budget=2, out=tmp_path, storage=url, top_k=1)
+    assert search(cfg, objective=synthetic)["complete"] == 2
+    bigger = SearchConfig(objective="expert", budget=3, out=tmp_path, storage=url, top_k=1)
+    assert search(bigger, objective=synthetic)["complete"] == 3
+    assert not (tmp_path / "study.journal").exists()
+
+
+@pytest.mark.parametrize(
+    ("url", "match"),
+    [
+        ("sqlite:////nonexistent/dir/x.db", r"the folder '/nonexistent/dir' .* does not exist"),
+        ("not a url", r"'not a url' is not a database URL; expected e\.g\. sqlite:///"),
+        ("postgresql://user:secret@127.0.0.1:1/db", r"'postgresql://user:\*\*\*@127.0.0.1:1/db'"),
+    ],
+)
+def test_bad_storage_is_a_search_error(tmp_path, url, match):
+    """A storage URL that cannot be opened raises SearchError naming it, password hidden."""
+    with pytest.raises(SearchError, match=match) as caught:
+        study_storage(SearchConfig(objective="expert", storage=url, out=tmp_path))
+    assert "secret" not in str(caught.value)
