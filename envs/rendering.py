@@ -5,12 +5,28 @@ and shader compilation on the first frame), which dominated a design switch. Thi
 context once and, on :meth:`set_model`, only rebuilds the ``MjrContext`` and ``MjvScene`` (~6 ms). The
 images are the same as ``mujoco.Renderer``'s (checked by
 ``tests/envs/test_env.py::test_onboard_image_after_a_design_switch``).
+
+The GL context is made by the first :meth:`~CameraRenderer.render`, in the process that renders, and
+every renderer gives its context up (and the EGL display) before its process forks: llvmpipe's
+rasteriser threads do not survive a fork but its screen does, so a forked child that then made a
+context would wait for those threads forever. That was the hang of gymnasium's
+``AsyncVectorEnv(context="fork")``, whose parent builds (and closes) one env for its spaces. A
+renderer that gave its context up makes a new one at its next render, in whichever process that is.
 """
 
 from __future__ import annotations
 
+import os
+import sys
+import weakref
+
 import mujoco
 import numpy as np
+
+_renderers: weakref.WeakSet[CameraRenderer] = weakref.WeakSet()
+# Whether a renderer of this process has made a GL context since the last fork, so that the EGL
+# display is (also) ours to end: one that only other code uses is left alone.
+_made_gl = False
 
 
 class CameraRenderer:
@@ -25,25 +41,23 @@ class CameraRenderer:
     MAX_GEOM = 1000  # the scene has ~50 geoms; mujoco.Renderer's 10000 costs ~15 ms to allocate
 
     def __init__(self, model: mujoco.MjModel, height: int, width: int) -> None:
-        self._gl = mujoco.GLContext(width, height)
         self._rect = mujoco.MjrRect(0, 0, width, height)
         self._pixels = np.empty((height, width, 3), dtype=np.uint8)
         self._option = mujoco.MjvOption()
         self._perturb = mujoco.MjvPerturb()
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._gl: mujoco.GLContext | None = None
         self._context: mujoco.MjrContext | None = None
         self.set_model(model)
+        _renderers.add(self)
 
     def set_model(self, model: mujoco.MjModel) -> None:
         """Renders ``model`` from now on (a new design), keeping the GL context."""
-        self._gl.make_current()
-        if self._context is not None:
-            self._context.free()
-        self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
-        self._scene = mujoco.MjvScene(model, maxgeom=self.MAX_GEOM)
         self._model = model
+        self._scene = mujoco.MjvScene(model, maxgeom=self.MAX_GEOM)
+        if self._gl is not None:  # else the first render uploads it
+            self._upload_model()
 
     def update_scene(self, data: mujoco.MjData, camera: str) -> None:
         """Updates the scene from ``data`` as seen by the named camera."""
@@ -60,14 +74,53 @@ class CameraRenderer:
 
     def render(self) -> np.ndarray:
         """The image (height, width, 3) uint8 of the last ``update_scene``."""
-        self._gl.make_current()
+        gl = self._gl if self._gl is not None else self._make_gl()
+        gl.make_current()
         mujoco.mjr_render(self._rect, self._scene, self._context)
         mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
         return self._pixels[::-1].copy()  # GL rows run bottom-up
 
     def close(self) -> None:
+        self._free_gl()
+        _renderers.discard(self)
+
+    def _make_gl(self) -> mujoco.GLContext:
+        """The GL context of the first render in this process (or since the last fork)."""
+        global _made_gl
+        self._gl = mujoco.GLContext(self._rect.width, self._rect.height)
+        _made_gl = True
+        self._upload_model()
+        return self._gl
+
+    def _upload_model(self) -> None:
+        """Builds the model's ``MjrContext`` (meshes, textures) in this renderer's GL context."""
+        assert self._gl is not None
+        self._gl.make_current()
         if self._context is not None:
-            self._gl.make_current()
+            self._context.free()
+        self._context = mujoco.MjrContext(self._model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+
+    def _free_gl(self) -> None:
+        if self._gl is None:
+            return
+        self._gl.make_current()
+        if self._context is not None:
             self._context.free()
             self._context = None
-            self._gl.free()
+        self._gl.free()
+        self._gl = None
+
+
+def _free_gl_before_fork() -> None:
+    """Frees every renderer's GL context and ends the EGL display, which joins llvmpipe's threads."""
+    global _made_gl
+    for renderer in list(_renderers):
+        renderer._free_gl()
+    egl = sys.modules.get("mujoco.egl")
+    if _made_gl and egl is not None and egl.EGL_DISPLAY is not None:
+        egl._terminate_display()  # what mujoco does at exit; the next GL context initialises anew
+    _made_gl = False
+
+
+os.register_at_fork(before=_free_gl_before_fork)

@@ -25,7 +25,9 @@ def make_vec(
         env_id: a morphgym id, e.g. ``"MorphReach-v0"``.
         morphs: the design of each sub-env (anything ``Morphology.from_any`` takes, or "random").
         vectorization_mode: ``"sync"`` (one process) or ``"async"`` (a process per sub-env, started
-            with ``spawn``: a forked child would inherit the parent's GL state and can hang).
+            with ``spawn``, which works whatever GL state the parent holds; ``fork``, gymnasium's
+            default, works with EGL since the renderers give their GL up before a fork, see
+            :mod:`morphgym.rendering`).
         **kwargs: passed to every ``gymnasium.make`` (``image_size``, ``render_mode``).
     """
     if env_id not in ENV_IDS.values():

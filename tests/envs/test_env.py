@@ -1,5 +1,7 @@
 """The four envs against the environment contract of DESIGN.md."""
 
+import os
+
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -251,6 +253,21 @@ def test_onboard_image_after_a_design_switch():
     env = make("pick", image_size=40)
     env.reset(seed=0)
     obs, _ = env.reset(seed=1, options={"morph": Morphology(torso=0.2, bicep=0.3)})
+    u = env.unwrapped
+    with mujoco.Renderer(u.model, 40, 40) as r:
+        r.update_scene(u.data, camera="onboard")
+        np.testing.assert_array_equal(r.render(), obs["image"])
+
+
+def test_onboard_image_after_a_fork():
+    """After a fork the parent's renderer makes its GL context again and renders what a fresh one does."""
+    env = make("reach", image_size=40)
+    env.reset(seed=0)
+    pid = os.fork()  # the renderers give their GL up before it (morphgym.rendering)
+    if pid == 0:
+        os._exit(0)
+    os.waitpid(pid, 0)
+    obs, *_ = env.step(still_action())
     u = env.unwrapped
     with mujoco.Renderer(u.model, 40, 40) as r:
         r.update_scene(u.data, camera="onboard")

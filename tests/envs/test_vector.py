@@ -1,4 +1,9 @@
-"""make_vec: a vector env whose sub-envs have their own designs."""
+"""make_vec: a vector env whose sub-envs have their own designs; gymnasium.make_vec's async mode."""
+
+import os
+import signal
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -41,3 +46,70 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="'thread' is not 'sync' or 'async'"):
         make_vec("MorphReach-v0", [Morphology()], vectorization_mode="thread")
     assert morphgym.make_vec is make_vec
+
+
+# gymnasium.make_vec in a fresh interpreter, so that a hang (a forked worker waiting on llvmpipe
+# threads that did not survive the fork) fails the test instead of the suite. argv: the context
+# ("default": gymnasium's own), then "parent-renders" to render an env in the parent first.
+_GYM_MAKE_VEC = """
+import sys
+
+import gymnasium as gym
+import numpy as np
+
+import morphgym
+
+context, parent_renders = sys.argv[1], "parent-renders" in sys.argv[2:]
+vector_kwargs = {} if context == "default" else {"vector_kwargs": {"context": context}}
+if parent_renders:
+    env = gym.make("MorphReach-v0", image_size=32, render_mode="rgb_array")
+    parent_image = env.reset(seed=0)[0]["image"]
+    overview = env.render()
+envs = gym.make_vec(
+    "MorphReach-v0", num_envs=2, vectorization_mode="async", image_size=32, **vector_kwargs
+)
+obs, _ = envs.reset(seed=0)
+if parent_renders:
+    np.testing.assert_array_equal(obs["image"][0], parent_image)  # sub-env 0 has seed 0
+actions = np.zeros((2, 8), np.float32)
+actions[:, 3] = 1.0
+for _ in range(3):
+    obs, *_ = envs.step(actions)
+image = obs["image"]
+assert image.shape == (2, 32, 32, 3) and image.dtype == np.uint8, (image.shape, image.dtype)
+assert image.min() < image.max(), "the images are blank"
+envs.close()
+if parent_renders:  # the parent's renderers made their GL contexts again after the fork
+    np.testing.assert_array_equal(env.reset(seed=0)[0]["image"], parent_image)
+    np.testing.assert_array_equal(env.render(), overview)
+    env.close()
+print("ok")
+"""
+
+
+def _run_gym_make_vec(*args: str, timeout: float = 90.0) -> None:
+    process = subprocess.Popen(
+        [sys.executable, "-c", _GYM_MAKE_VEC, *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,  # one process group: a timeout kills the workers too
+    )
+    try:
+        output, _ = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        output, _ = process.communicate()
+        pytest.fail(f"gymnasium.make_vec{args} hung for {timeout:.0f} s:\n{output}")
+    assert process.returncode == 0 and "ok" in output.splitlines(), output
+
+
+@pytest.mark.parametrize("context", ["default", "fork", "spawn"])
+def test_gymnasium_make_vec_async(context):
+    """gymnasium.make_vec(..., vectorization_mode="async") resets, steps and renders in each context."""
+    _run_gym_make_vec(context)
+
+
+def test_gymnasium_make_vec_fork_after_the_parent_rendered():
+    """A forked async vector env renders after the parent rendered, and so does the parent after."""
+    _run_gym_make_vec("fork", "parent-renders")
