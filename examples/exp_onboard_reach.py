@@ -33,6 +33,8 @@ from matplotlib.figure import Figure
 
 from morphgym import Morphology
 from morphgym.collect import CollectConfig, collect
+from morphgym.dataset import read_shard_attrs, shard_paths
+from optimize.dagger import DaggerConfig, dagger
 from optimize.evaluate import HELD_OUT_SEED, EvalResult, evaluate, wilson_interval
 from optimize.experiments import fmt_design, random_designs
 from prism import PRISMConfig, PrismDataset, Trainer, load_policy
@@ -72,6 +74,12 @@ ARMS: dict[str, dict[str, Any]] = {
     "coord-state": {"model": {"state_head": ("ee",), "coord_channels": True}, "weight_state": 1.0},
     "no-augment": {"augment": {"prob": 0.0}},
     "image-goal": {"model": {"onboard_goal": False}},
+    "hold-weight": {"hold_weight": 0.3},
+    "dagger-4": {
+        "dagger": {"rounds": 4, "episodes": 200, "beta": 0.3, "max_steps": 80, "steps": 2000}
+    },
+    "dart": {"collect": {"noise_xyz": 0.005, "noise_rot": 0.03, "kick_prob": 0.05}},
+    "slerp": {"collect": {"rotation_schedule": "slerp"}},
 }
 DEFAULT_ARM = "paper"
 
@@ -94,6 +102,10 @@ class Args:
     designs: Annotated[
         int | None, tyro.conf.arg(help="random designs scored (default: the scale's)")
     ] = None
+    name: Annotated[str, tyro.conf.arg(help="file stem of the results")] = NAME
+    image_size: Annotated[
+        int | None, tyro.conf.arg(help="onboard image side [px] (default: the scale's)")
+    ] = None
 
     def __post_init__(self) -> None:
         unknown = [a for a in self.arms if a not in ARMS]
@@ -103,13 +115,50 @@ class Args:
 
 def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
     """The PRISMConfig of ``arm`` at ``scale`` (the paper's PRISM plus the arm's fields)."""
-    fields = dict(ARMS[arm])
+    fields = {k: v for k, v in ARMS[arm].items() if k not in ("collect", "dagger")}
     base = PRISMConfig(out=out, steps=scale.steps, batch_size=scale.batch_size, seed=seed)
     model = dataclasses.replace(base.model, **fields.pop("model", {}))
     augment = dataclasses.replace(base.augment, **fields.pop("augment", {}))
     return dataclasses.replace(
         base, model=model, augment=augment, progress=False, resume=True, **fields
     )
+
+
+def arm_data(arm: str, root: Path, scale: Scale, workers: int) -> tuple[Path, float]:
+    """The arm's dataset folder, collected (or resumed) with its ``collect`` fields; its wall [s]."""
+    fields = ARMS[arm].get("collect", {})
+    name = "data" + "".join(f"-{k}{v}" for k, v in sorted(fields.items()))
+    cfg = CollectConfig(
+        task="reach",
+        episodes=scale.episodes,
+        morph="random",
+        workers=workers,
+        out=root / name,
+        image_size=scale.image_size,
+        **fields,
+    )
+    collect(cfg)
+    # The wall of the whole collection (this call may only have resumed it): the units' own wall
+    # times shared among the workers.
+    units = [read_shard_attrs(p) for p in shard_paths(cfg.out)]
+    return cfg.out, sum(u["wall_s"] for u in units) / workers
+
+
+def dagger_rounds(arm: str, start: Path, data: Path, workers: int) -> tuple[Path, float]:
+    """The arm's DAgger rounds (``dagger`` fields) from the policy ``start``: the last round's
+    policy, and the rounds' cost [s] as recorded on disk (rollout units' wall shared among the
+    workers, plus each round's training time)."""
+    cfg = DaggerConfig(
+        policy=start, data=(data,), out=start / "dagger", workers=workers, **ARMS[arm]["dagger"]
+    )
+    policies = dagger(cfg)
+    cost = 0.0
+    for policy in policies:
+        units = shard_paths(policy.parent / "data")
+        cost += sum(read_shard_attrs(u)["wall_s"] for u in units) / workers
+        records = [json.loads(x) for x in (policy / "metrics.jsonl").read_text().splitlines()]
+        cost += max(r.get("time_s", 0.0) for r in records)
+    return policies[-1], cost
 
 
 def train(cfg: PRISMConfig, dataset: PrismDataset) -> float:
@@ -180,34 +229,32 @@ def main(args: Args) -> dict[str, Any]:
     scale = SCALES[args.scale]
     if args.designs is not None:
         scale = dataclasses.replace(scale, designs=args.designs)
-    root = (args.runs or Path("runs/onboard_reach")) / args.scale
+    folder = args.scale
+    if args.image_size is not None and args.image_size != scale.image_size:
+        scale = dataclasses.replace(scale, image_size=args.image_size)
+        folder = f"{args.scale}-{args.image_size}px"
+    root = (args.runs or Path("runs/onboard_reach")) / folder
     results = (args.runs / "results") if args.runs else Path("docs/results")
     arms = list(args.arms) or (list(ARMS) if args.ablation else [DEFAULT_ARM])
     t0 = time.perf_counter()
-    data = root / "data"
-    summary = collect(
-        CollectConfig(
-            task="reach",
-            episodes=scale.episodes,
-            morph="random",
-            workers=args.workers,
-            out=data,
-            image_size=scale.image_size,
-        )
-    )
-    collect_s = summary.get("wall_s", time.perf_counter() - t0)
-    dataset = PrismDataset(data, cache_images=scale.episodes <= 2000)
     designs = [Morphology.human(), *random_designs(scale.designs)]
-    rows = []
+    rows, datasets = [], {}
     for arm in arms:
+        data, collect_s = arm_data(arm, root, scale, args.workers)
+        if data not in datasets:
+            datasets[data] = PrismDataset(data, cache_images=scale.episodes <= 2000)
         for seed in args.seeds:
             cfg = arm_config(arm, scale, seed, root / f"{arm}-s{seed}")
-            train_s = train(cfg, dataset)
+            train_s = train(cfg, datasets[data])
+            policy = cfg.out
+            if "dagger" in ARMS[arm]:
+                policy, dagger_s = dagger_rounds(arm, cfg.out, data, args.workers)
+                train_s += dagger_s
             t_eval = time.perf_counter()
-            human = scored(cfg.out, designs[0], "onboard", args, scale)
-            privileged = scored(cfg.out, designs[0], "privileged", args, scale)
-            others = [scored(cfg.out, d, "onboard", args, scale) for d in designs[1:]]
-            records = [json.loads(x) for x in (cfg.out / "metrics.jsonl").read_text().splitlines()]
+            human = scored(policy, designs[0], "onboard", args, scale)
+            privileged = scored(policy, designs[0], "privileged", args, scale)
+            others = [scored(policy, d, "onboard", args, scale) for d in designs[1:]]
+            records = [json.loads(x) for x in (policy / "metrics.jsonl").read_text().splitlines()]
             last = [r for r in records if "align_distance" in r][-1:]
             row = {
                 "arm": arm,
@@ -215,8 +262,12 @@ def main(args: Args) -> dict[str, Any]:
                 "config": ARMS[arm],
                 "demonstrations": scale.episodes,
                 "steps": scale.steps,
+                "collect_min": collect_s / 60,
                 "train_min": train_s / 60,
                 "human": pooled([human]),
+                "policy": str(policy),
+                "human_seeds": human["seeds"],
+                "human_successes": human["successes"],
                 "random": pooled(others) if others else None,
                 "random_per_design": [o["success_rate"] for o in others],
                 "privileged_human": pooled([privileged]),
@@ -235,19 +286,51 @@ def main(args: Args) -> dict[str, Any]:
         "scale": dataclasses.asdict(scale) | {"name": args.scale},
         "eval_seed": args.eval_seed,
         "designs": [fmt_design(d) for d in designs],
-        "collect_min": collect_s / 60,
         "wall_min": (time.perf_counter() - t0) / 60,
         "written": time.strftime("%Y-%m-%d %H:%M"),
         "rows": rows,
     }
-    write(results, payload)
+    write(results, payload, args.name)
     first = next(r for r in rows if r["arm"] == arms[0])
+    failed = [s for s, ok in zip(first["human_seeds"], first["human_successes"]) if not ok]
+    if failed:  # the first failed held-out episode of the first arm, as pictures
+        episode_strip(
+            Path(first["policy"]), failed[0], scale.image_size, results / f"{args.name}_episode.png"
+        )
     print(
         f"onboard reach: human {first['human']['success']:.3f} "
         f"random {_rate(first['random'])} "
         f"privileged {first['privileged_human']['success']:.3f}"
     )
     return payload
+
+
+def episode_strip(policy: Path, seed: int, image_size: int, path: Path, every: int = 10) -> None:
+    """π_R on the human design from ``seed``: overview | onboard camera every ``every`` steps, six
+    pairs in two rows (``path``, PNG): where the hand goes when the policy fails."""
+    import gymnasium as gym
+    import imageio.v2 as imageio
+
+    from prism import load_policy
+
+    policy_ = load_policy(policy)
+    env = gym.make("MorphReach-v0", morph=None, image_size=image_size, render_mode="rgb_array")
+    obs, _ = env.reset(seed=seed)
+    pairs = []
+    for step in range(6 * every):
+        if step % every == 0:
+            overview = env.render()
+            zoom = overview.shape[0] // image_size
+            onboard = np.kron(obs["image"], np.ones((zoom, zoom, 1), dtype=np.uint8))
+            pairs.append(np.concatenate([overview[: onboard.shape[0]], onboard], axis=1))
+        obs, _, terminated, truncated, _ = env.step(np.asarray(policy_.act(obs)))
+        if terminated or truncated:
+            break
+    env.close()
+    while len(pairs) < 6:
+        pairs.append(np.zeros_like(pairs[0]))
+    rows = [np.concatenate(pairs[i : i + 3], axis=1) for i in (0, 3)]
+    imageio.imwrite(path, np.concatenate(rows, axis=0)[::2, ::2])
 
 
 def _rate(result: dict[str, Any] | None) -> str:
@@ -262,10 +345,10 @@ def _fmt(value: float | None, digits: int = 0) -> str:
     return "–" if value is None else f"{value:.{digits}f}"
 
 
-def write(results: Path, payload: dict[str, Any]) -> None:
-    """``onboard_reach.json`` (every number), ``.md`` (the table) and ``.png`` (the bars)."""
+def write(results: Path, payload: dict[str, Any], name: str = NAME) -> None:
+    """``<name>.json`` (every number), ``.md`` (the table) and ``.png`` (the bars)."""
     results.mkdir(parents=True, exist_ok=True)
-    (results / f"{NAME}.json").write_text(json.dumps(payload, indent=1))
+    (results / f"{name}.json").write_text(json.dumps(payload, indent=1))
     scale = payload["scale"]
     lines = [
         f"Scale `{scale['name']}`: {scale['episodes']} reach demonstrations on random designs, "
@@ -274,8 +357,9 @@ def write(results: Path, payload: dict[str, Any]) -> None:
         f"human design and on each of {scale['designs']} random designs.",
         "",
         "| arm | seed | π_R human | 95 % CI | π_R random | 95 % CI | π_P human | final dist. "
-        "[mm] | final angle [°] | smallest dist. [mm] | align dist. | train [min] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "[mm] | final angle [°] | smallest dist. [mm] | align dist. | collect [min] | "
+        "train [min] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in payload["rows"]:
         h, rnd = r["human"], r["random"]
@@ -283,9 +367,9 @@ def write(results: Path, payload: dict[str, Any]) -> None:
             f"| {r['arm']} | {r['seed']} | {_rate(h)} | {_ci(h)} | {_rate(rnd)} | {_ci(rnd)} "
             f"| {r['privileged_human']['success']:.3f} | {_fmt(h['final_distance_mm'])} "
             f"| {_fmt(h['final_angle_deg'], 1)} | {_fmt(h['smallest_distance_mm'])} "
-            f"| {_fmt(r['align_distance'], 2)} | {r['train_min']:.1f} |"
+            f"| {_fmt(r['align_distance'], 2)} | {r['collect_min']:.1f} | {r['train_min']:.1f} |"
         )
-    (results / f"{NAME}.md").write_text("\n".join(lines) + "\n")
+    (results / f"{name}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     fig = Figure(figsize=(max(5.0, 1.2 * len(payload["rows"])), 3.4))
     ax = fig.subplots()
@@ -301,7 +385,7 @@ def write(results: Path, payload: dict[str, Any]) -> None:
     ax.set_ylim(0, 1)
     ax.set_ylabel("reach success (95 % Wilson CI)")
     ax.legend(fontsize=8)
-    fig.savefig(results / f"{NAME}.png", dpi=110, bbox_inches="tight")
+    fig.savefig(results / f"{name}.png", dpi=110, bbox_inches="tight")
 
 
 if __name__ == "__main__":

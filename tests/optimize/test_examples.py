@@ -52,6 +52,7 @@ def test_onboard_reach_experiment_writes_its_results(tmp_path):
     assert row["human"]["final_distance_mm"] > 0  # the diagnostics reach the table
     assert "| paper | 0 |" in (tmp_path / "results" / "onboard_reach.md").read_text()
     assert (tmp_path / "results" / "onboard_reach.png").stat().st_size > 1000
+    assert (tmp_path / "results" / "onboard_reach_episode.png").stat().st_size > 1000
     again = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and "training" not in again.stdout  # resumed: nothing retrained
     assert again.stdout.strip().splitlines()[-1] == last
