@@ -22,6 +22,7 @@ from morphgym.mjcf import TASKS, build_mjcf, build_model, mjcf_sha1
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS, register_envs
 from morphgym.vector import make_vec
+from morphgym.wrappers import FlatDictObservation
 
 register_envs()
 
@@ -35,6 +36,7 @@ __all__ = [
     "ActionError",
     "EnvConfigError",
     "Expert",
+    "FlatDictObservation",
     "MorphEnv",
     "MorphgymError",
     "Morphology",

@@ -142,7 +142,7 @@ def _env_and_expert(
     key = (task, morph, image_size, schedule)
     if key not in _ENVS:
         env = gym.make(ENV_IDS[task], morph=parse_morph(morph), image_size=image_size)
-        _ENVS[key] = (env, make_expert(env, schedule))  # type: ignore[arg-type]
+        _ENVS[key] = (env, make_expert(env, schedule))
     return _ENVS[key]
 
 

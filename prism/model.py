@@ -254,7 +254,8 @@ class MagicModel(nn.Module):
 
     def state_target(self, inputs: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """The (B, k) entries of the prepared `privileged` that the state head predicts."""
-        return inputs["privileged"][:, self.state_columns]
+        columns: torch.Tensor = self.state_columns  # type: ignore[assignment]  # a buffer
+        return inputs["privileged"][:, columns]
 
     def to_env_action(self, action: torch.Tensor) -> torch.Tensor:
         """Model-space actions (B, 8) → env actions: xyz [m], unit quaternion, finger in [0, 1]."""
