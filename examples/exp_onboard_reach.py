@@ -354,7 +354,11 @@ def write(results: Path, payload: dict[str, Any], name: str = NAME) -> None:
         f"Scale `{scale['name']}`: {scale['episodes']} reach demonstrations on random designs, "
         f"{scale['image_size']}² images, {scale['steps']} steps × {scale['batch_size']}; "
         f"{scale['eval_episodes']} held-out episodes (seeds from {payload['eval_seed']}) on the "
-        f"human design and on each of {scale['designs']} random designs.",
+        + (
+            f"human design and on each of {scale['designs']} random designs."
+            if scale["designs"]
+            else "human design (no random designs in this run)."
+        ),
         "",
         "| arm | seed | π_R human | 95 % CI | π_R random | 95 % CI | π_P human | final dist. "
         "[mm] | final angle [°] | smallest dist. [mm] | align dist. | collect [min] | "
@@ -375,12 +379,12 @@ def write(results: Path, payload: dict[str, Any], name: str = NAME) -> None:
     ax = fig.subplots()
     labels = [f"{r['arm']}\ns{r['seed']}" for r in payload["rows"]]
     x = np.arange(len(labels))
-    for offset, key, name in ((-0.2, "human", "human design"), (0.2, "random", "random designs")):
+    for offset, key, label in ((-0.2, "human", "human design"), (0.2, "random", "random designs")):
         empty = {"success": np.nan, "ci95": [np.nan, np.nan]}
         values = np.array([(r[key] or empty)["success"] for r in payload["rows"]])
         ci = np.array([(r[key] or empty)["ci95"] for r in payload["rows"]]).reshape(-1, 2)
         err = np.vstack([values - ci[:, 0], ci[:, 1] - values]).clip(min=0)
-        ax.bar(x + offset, values, 0.4, yerr=err, capsize=3, label=f"π_R, {name}")
+        ax.bar(x + offset, values, 0.4, yerr=err, capsize=3, label=f"π_R, {label}")
     ax.set_xticks(x, labels)
     ax.set_ylim(0, 1)
     ax.set_ylabel("reach success (95 % Wilson CI)")
