@@ -77,13 +77,13 @@ class CollectConfig:
     noise_rot: Annotated[
         float, tyro.conf.arg(help="DART: std of the executed rotation's noise per axis [rad]")
     ] = 0.0
+    kick_prob: Annotated[
+        float, tyro.conf.arg(help="DART: chance per step of a kick of 4 x the noise instead")
+    ] = 0.0
     rotation_schedule: Annotated[
         Literal["fast", "slerp"],
         tyro.conf.arg(help="expert's turn: fast (at once) or slerp (spread along the approach)"),
     ] = "fast"
-    kick_prob: Annotated[
-        float, tyro.conf.arg(help="DART: chance per step of a kick of 4 x the noise instead")
-    ] = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))  # a str from Python callers, too

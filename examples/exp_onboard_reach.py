@@ -8,15 +8,18 @@ Without ``--ablation`` it trains the default configuration only (arm ``DEFAULT_A
 arm of ``ARMS``: row 0 is the paper's PRISM, each other arm changes one thing (docs/results.md,
 "What makes π_R see"). ``--seeds 0 1`` adds training seeds.
 
-Time here (2 cores): ``quick`` ≈ 8 min for the default arm (1 min collection, 3 min training,
-4 min evaluation); ``small`` ≈ 40 min (8 min collection, 20 min training, 10 min evaluation);
-``--ablation`` multiplies the training and evaluation by the arms.
+Time here (2 cores, measured 2026-12-16): ``quick`` ≈ 10 min for the default arm (collection
+1.4 min, training 3.5 min, evaluation ~5 min: failing episodes run their 200 steps); ``small`` ≈
+25 min (collection 7.5 min, training 6–9 min, evaluation ~8 min). ``--ablation`` multiplies the
+training and evaluation by the arms (``dagger-4`` adds ~8 min of rounds); ``--designs 0`` scores the
+human design only (~1 min an arm).
 
     python examples/exp_onboard_reach.py --scale quick
     python examples/exp_onboard_reach.py --scale small --ablation --seeds 0 1
 
 Writes docs/results/onboard_reach.{md,json,png} (under ``--runs`` when given). Its last line is
-``onboard reach: human H random R privileged P`` for the default arm's first seed.
+``onboard reach: human H random R privileged P`` for the first arm's first seed (the default arm
+without ``--arms``).
 """
 
 from __future__ import annotations
@@ -88,7 +91,13 @@ DEFAULT_ARM = "paper"
 class Args:
     """What makes π_R see: collect, train and evaluate π_R on reach from scratch."""
 
-    scale: Literal["tiny", "quick", "small"] = "quick"
+    scale: Annotated[
+        Literal["tiny", "quick", "small"],
+        tyro.conf.arg(
+            help="tiny (the tests, ~1 min), quick (~10 min) or small (~25 min) for one arm on a "
+            "2-core CPU; the module docstring has the parts"
+        ),
+    ] = "quick"
     ablation: Annotated[bool, tyro.conf.arg(help="train and score every arm of ARMS")] = False
     arms: Annotated[
         tuple[str, ...], tyro.conf.arg(help="arms to run (default: all with --ablation)")
