@@ -6,27 +6,18 @@ context once and, on :meth:`set_model`, only rebuilds the ``MjrContext`` and ``M
 images are the same as ``mujoco.Renderer``'s (checked by
 ``tests/envs/test_env.py::test_onboard_image_after_a_design_switch``).
 
-The GL context is made by the first :meth:`~CameraRenderer.render`, in the process that renders, and
-every renderer gives its context up (and the EGL display) before its process forks: llvmpipe's
-rasteriser threads do not survive a fork but its screen does, so a forked child that then made a
-context would wait for those threads forever. That was the hang of gymnasium's
-``AsyncVectorEnv(context="fork")``, whose parent builds (and closes) one env for its spaces. A
-renderer that gave its context up makes a new one at its next render, in whichever process that is.
+The GL context is made by the first :meth:`~CameraRenderer.render`, in the process that renders:
+llvmpipe's rasteriser threads do not survive a fork but its EGL display does, so a forked child that
+made a context on a display its parent had set up waited for those threads forever. That was the
+hang of gymnasium's ``AsyncVectorEnv(context="fork")``, whose parent builds (and closes) one env for
+its spaces without rendering. A parent that has itself rendered still must not fork workers that
+render: use ``spawn`` (``morphgym.make_vec`` does).
 """
 
 from __future__ import annotations
 
-import os
-import sys
-import weakref
-
 import mujoco
 import numpy as np
-
-_renderers: weakref.WeakSet[CameraRenderer] = weakref.WeakSet()
-# Whether a renderer of this process has made a GL context since the last fork, so that the EGL
-# display is (also) ours to end: one that only other code uses is left alone.
-_made_gl = False
 
 
 class CameraRenderer:
@@ -50,7 +41,6 @@ class CameraRenderer:
         self._gl: mujoco.GLContext | None = None
         self._context: mujoco.MjrContext | None = None
         self.set_model(model)
-        _renderers.add(self)
 
     def set_model(self, model: mujoco.MjModel) -> None:
         """Renders ``model`` from now on (a new design), keeping the GL context."""
@@ -82,13 +72,10 @@ class CameraRenderer:
 
     def close(self) -> None:
         self._free_gl()
-        _renderers.discard(self)
 
     def _make_gl(self) -> mujoco.GLContext:
-        """The GL context of the first render in this process (or since the last fork)."""
-        global _made_gl
+        """The GL context of the first render, made in the process that renders."""
         self._gl = mujoco.GLContext(self._rect.width, self._rect.height)
-        _made_gl = True
         self._upload_model()
         return self._gl
 
@@ -110,17 +97,3 @@ class CameraRenderer:
             self._context = None
         self._gl.free()
         self._gl = None
-
-
-def _free_gl_before_fork() -> None:
-    """Frees every renderer's GL context and ends the EGL display, which joins llvmpipe's threads."""
-    global _made_gl
-    for renderer in list(_renderers):
-        renderer._free_gl()
-    egl = sys.modules.get("mujoco.egl")
-    if _made_gl and egl is not None and egl.EGL_DISPLAY is not None:
-        egl._terminate_display()  # what mujoco does at exit; the next GL context initialises anew
-    _made_gl = False
-
-
-os.register_at_fork(before=_free_gl_before_fork)

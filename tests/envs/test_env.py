@@ -260,10 +260,10 @@ def test_onboard_image_after_a_design_switch():
 
 
 def test_onboard_image_after_a_fork():
-    """After a fork the parent's renderer makes its GL context again and renders what a fresh one does."""
+    """After a fork the parent's renderer still renders what a fresh one does."""
     env = make("reach", image_size=40)
     env.reset(seed=0)
-    pid = os.fork()  # the renderers give their GL up before it (morphgym.rendering)
+    pid = os.fork()
     if pid == 0:
         os._exit(0)
     os.waitpid(pid, 0)

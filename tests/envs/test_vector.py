@@ -108,8 +108,3 @@ def _run_gym_make_vec(*args: str, timeout: float = 90.0) -> None:
 def test_gymnasium_make_vec_async(context):
     """gymnasium.make_vec(..., vectorization_mode="async") resets, steps and renders in each context."""
     _run_gym_make_vec(context)
-
-
-def test_gymnasium_make_vec_fork_after_the_parent_rendered():
-    """A forked async vector env renders after the parent rendered, and so does the parent after."""
-    _run_gym_make_vec("fork", "parent-renders")
