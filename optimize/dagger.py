@@ -24,7 +24,7 @@ import numpy as np
 import tyro
 from tqdm import tqdm
 
-HELD_OUT_OFFSET = 2_000_000
+ROLLOUT_SEED = 2_000_000
 """Rollout seeds start here: apart from collection (0 …) and evaluation (10⁶ …)."""
 
 
@@ -55,7 +55,7 @@ class DaggerConfig:
     finetune: Annotated[
         bool, tyro.conf.arg(help="start each round from the previous weights (else from scratch)")
     ] = True
-    seed: Annotated[int, tyro.conf.arg(help="rollout seed of round 1, episode 0")] = HELD_OUT_OFFSET
+    seed: Annotated[int, tyro.conf.arg(help="rollout seed of round 1, episode 0")] = ROLLOUT_SEED
     workers: Annotated[int, tyro.conf.arg(help="rollout processes")] = 2
     unit_size: Annotated[int, tyro.conf.arg(help="rollouts per shard")] = 8
 
