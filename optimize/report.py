@@ -36,7 +36,13 @@ import morphgym
 from morphgym import BASE_LENGTHS, DELTA_RANGES, LINKS, Morphology
 from morphgym.constants import OVERVIEW_SIZE
 from optimize.evaluate import HELD_OUT_SEED, wilson_interval
-from optimize.search import TASK_GROUPS, SearchConfig, study_storage, surrogate_results
+from optimize.search import (
+    TASK_GROUPS,
+    SearchConfig,
+    SearchError,
+    study_storage,
+    surrogate_results,
+)
 
 if TYPE_CHECKING:
     import mujoco
@@ -540,9 +546,11 @@ def write_report(cfg: ReportConfig) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     cfg = tyro.cli(ReportConfig, args=argv, prog="magic report")
+    from prism import PrismError  # here: the report's other paths need no torch
+
     try:
         write_report(cfg)
-    except ReportError as exc:
+    except (ReportError, SearchError, PrismError) as exc:  # a bad study, storage or policy
         print(f"magic report: {exc}", file=sys.stderr)
         return 2
     return 0

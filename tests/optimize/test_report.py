@@ -136,3 +136,15 @@ def test_report_with_a_policy(tmp_path):
     videos = json.loads((tmp_path / "r" / "report.json").read_text())["videos"]
     assert all(1 <= videos[name]["reach"]["steps"] <= 5 for name in ("human", "best"))
     assert (tmp_path / "r" / "best.mp4").stat().st_size > 1000
+
+
+def test_missing_policy_is_one_line(tiny_study, tmp_path, capsys):
+    """magic report --objective onboard --policy of a missing path exits 2 with one line naming it."""
+    from optimize.report import main
+
+    search_dir, _ = tiny_study
+    missing = tmp_path / "nope"
+    args = ["--search-dir", str(search_dir), "--out", str(tmp_path / "r")]
+    assert main([*args, "--objective", "onboard", "--policy", str(missing)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("magic report: ") and str(missing) in err[0]
