@@ -200,8 +200,8 @@ def run_unit(cfg_key: dict[str, Any], unit: int, out: str) -> dict[str, Any]:
     )
     first = cfg_key["seed"] + unit * cfg_key["unit_size"]
     kept, attempts, steps, t0 = [], [], 0, time.perf_counter()
+    noise = {k: cfg_key[k] for k in NOISE_FIELDS if cfg_key.get(k)}
     for seed in range(first, first + cfg_key["unit_size"]):
-        noise = {k: cfg_key[k] for k in NOISE_FIELDS if cfg_key.get(k)}
         episode, info = run_episode(env, expert, seed, noise or None)
         steps += len(episode)
         reason = None if episode.success else (expert.result.failure or "timeout")
