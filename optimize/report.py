@@ -36,6 +36,7 @@ import morphgym
 from morphgym import BASE_LENGTHS, DELTA_RANGES, LINKS, Morphology
 from morphgym.constants import OVERVIEW_SIZE
 from optimize.evaluate import HELD_OUT_SEED, wilson_interval
+from optimize.pruning import cost_lines, total_env_steps, trial_costs
 from optimize.search import (
     TASK_GROUPS,
     SearchConfig,
@@ -201,7 +202,10 @@ def _known_rates(
         return {}
     tasks = set(TASK_GROUPS[scfg.task])
     known = {
-        (t.number, scfg.episodes): (t.user_attrs["per_task"], t.user_attrs.get("diagnostics", {}))
+        (t.number, t.user_attrs.get("episodes", scfg.episodes)): (
+            t.user_attrs["per_task"],
+            t.user_attrs.get("diagnostics", {}),
+        )
         for t in trials
         if set(t.user_attrs.get("per_task", {})) == tasks
     }
@@ -227,10 +231,24 @@ def plot_history(study: optuna.Study, human: Design, path: Path) -> None:
     ax = fig.add_subplot()
     ax.scatter(x, y, s=18, label="trial")
     ax.step(x, np.maximum.accumulate(y), where="post", color="C1", label="running best")
+    pruned = [
+        (t.number, t.value)
+        for t in study.trials
+        if t.state == optuna.trial.TrialState.PRUNED and t.value is not None
+    ]
+    if pruned:
+        ax.scatter(
+            [n for n, _ in pruned],
+            [v for _, v in pruned],
+            s=18,
+            marker="x",
+            color="0.6",
+            label="pruned (value at its last rung)",
+        )
     if human.search_value is not None:
         ax.axhline(human.search_value, color="k", ls="--", lw=1, label="human design")
     failed = sum(t.state == optuna.trial.TrialState.FAIL for t in study.trials)
-    title = f"optimisation history ({len(trials)} complete, {failed} failed)"
+    title = f"optimisation history ({len(trials)} complete, {len(pruned)} pruned, {failed} failed)"
     ax.set(xlabel="trial", ylabel="surrogate (mean success rate)", title=title)
     ax.legend(loc="lower right")
     fig.savefig(path, dpi=100)
@@ -398,6 +416,12 @@ def _markdown(
     states = [t.state for t in study.trials]
     complete = states.count(optuna.trial.TrialState.COMPLETE)
     failed = states.count(optuna.trial.TrialState.FAIL)
+    pruned = states.count(optuna.trial.TrialState.PRUNED)
+    rungs = (
+        ""
+        if scfg.pruner == "none"
+        else f", pruner `{scfg.pruner}` in rungs of {' → '.join(map(str, scfg.rungs))}"
+    )
     mode = {"onboard": "π_R (onboard camera)", "privileged": "π_P (privileged state)"}
     lines = [
         f"# Morphology search `{cfg.study}`",
@@ -405,8 +429,9 @@ def _markdown(
         f"- objective: `{scfg.objective}` — {mode.get(scfg.objective, 'the scripted expert')}"
         + ("" if scfg.policy is None else f", policy `{scfg.policy}`"),
         f"- tasks: `{scfg.task}` ({', '.join(tasks)}); sampler `{scfg.sampler}`, seed {scfg.seed}",
-        f"- trials: {len(states)} ({complete} complete, {failed} failed), "
-        f"{scfg.episodes} episodes per design and task in the search",
+        f"- trials: {len(states)} ({complete} complete, {pruned} pruned, {failed} failed), "
+        f"{scfg.episodes} episodes per design and task in the search{rungs}; "
+        f"{total_env_steps(study):,} env steps",
         "",
         "## Best designs against the human design",
         "",
@@ -459,6 +484,8 @@ def _markdown(
         lines += ["| link | importance |", "|---|---|"]
         lines += [f"| {k} | {v:.3f} |" for k, v in importances.items()]
         lines += ["", "![parameter importances](importances.png)"]
+    if cost := cost_lines(study, tasks):
+        lines += ["", *cost]
     lines += [
         "",
         "## Renders",
@@ -538,6 +565,8 @@ def write_report(cfg: ReportConfig) -> Path:
         ],
         "importances": importances,
         "videos": outcomes,
+        "env_steps": total_env_steps(study),
+        "trials": trial_costs(study),
     }
     (cfg.out / "report.json").write_text(json.dumps(numbers, indent=2))
     print(f"report: wrote {page} in {time.perf_counter() - t0:.1f} s")

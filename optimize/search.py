@@ -1,16 +1,19 @@
 """The morphology search: Optuna maximises the surrogate success rate over the seven link deltas.
 
-The human-expert design is always the first trial (the baseline). Trials are asked in batches of
-``parallel``, evaluated in that many processes, and told as each finishes, so a killed run loses no
-finished trial and a rerun of the same command resumes the study. The storage defaults to Optuna's
-journal file in the output folder (safe for several processes, unlike SQLite's "database is locked");
-an RDB URL (``postgresql://…``) lets many machines share one study.
+The human-expert design is always the first trial (the baseline). Up to ``parallel`` trials are
+evaluated at once, each in its own process, and told as each finishes, so a killed run loses no
+finished trial and a rerun of the same command resumes the study (and the trials the killed run left
+RUNNING on this host). With a pruner, a design is evaluated in rungs of paired episodes and stopped
+once the pruner says so (``optimize.pruning``). The storage defaults to Optuna's journal file in the
+output folder (safe for several processes, unlike SQLite's "database is locked"); an RDB URL
+(``postgresql://…``) lets many machines share one study.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
+import functools
 import json
 import multiprocessing as mp
 import os
@@ -28,6 +31,18 @@ from tqdm import tqdm
 
 from morphgym import DELTA_RANGES, LINKS, Morphology
 from optimize.evaluate import HELD_OUT_SEED, EvalResult, evaluate
+from optimize.pruning import (
+    Evaluator,
+    Progress,
+    adopt,
+    is_orphan,
+    make_pruner,
+    owner,
+    release,
+    rung_schedule,
+    stored_results,
+    total_env_steps,
+)
 
 TASK_GROUPS: dict[str, tuple[str, ...]] = {
     "reach": ("reach",),
@@ -59,7 +74,20 @@ class SearchConfig:
         Literal["tpe", "gp", "cmaes", "random", "vizier"],
         tyro.conf.arg(help="Optuna sampler (vizier: OSS Vizier, extra morphgym[vizier])"),
     ] = "tpe"
-    episodes: Annotated[int, tyro.conf.arg(help="seeded episodes per design and task")] = 20
+    episodes: Annotated[
+        int, tyro.conf.arg(help="seeded episodes per design and task (a pruner's last rung)")
+    ] = 20
+    pruner: Annotated[
+        Literal["none", "halving", "hyperband"],
+        tyro.conf.arg(help="stop poor designs early: successive halving or Hyperband (Optuna's)"),
+    ] = "none"
+    min_resource: Annotated[
+        int, tyro.conf.arg(help="episodes per task of a pruner's first rung")
+    ] = 4
+    reduction_factor: Annotated[
+        int,
+        tyro.conf.arg(help="rung k has min_resource * reduction_factor^k episodes; 1/that go on"),
+    ] = 4
     top_k: Annotated[int, tyro.conf.arg(help="best designs re-evaluated before naming one")] = 3
     top_k_episodes: Annotated[int, tyro.conf.arg(help="episodes of the re-evaluation")] = 60
     storage: Annotated[
@@ -94,17 +122,37 @@ class SearchConfig:
             "budget",
             "parallel",
             "episodes",
+            "min_resource",
             "top_k_episodes",
             "workers",
             "envs_per_worker",
         ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.reduction_factor < 2:
+            raise ValueError(f"reduction_factor must be >= 2, got {self.reduction_factor}")
+        if self.pruner not in ("none", "halving", "hyperband"):
+            raise ValueError(
+                f"pruner {self.pruner!r} is not one of ['none', 'halving', 'hyperband']"
+            )
+
+    @property
+    def rungs(self) -> tuple[int, ...]:
+        """Cumulative episodes per task after each rung (``(episodes,)`` without a pruner)."""
+        return rung_schedule(self.pruner, self.episodes, self.min_resource, self.reduction_factor)
 
 
 def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:
+    """The seeded sampler ``name``.
+
+    TPE runs with the constant liar (Optuna's default, said here because ``--parallel`` relies on
+    it): each running trial counts as the worst value so far, so designs asked while others are
+    still evaluated are drawn away from those, not onto the same point.
+    """
     samplers = {
-        "tpe": lambda: optuna.samplers.TPESampler(seed=seed, n_startup_trials=5),
+        "tpe": lambda: optuna.samplers.TPESampler(
+            seed=seed, n_startup_trials=5, constant_liar=True
+        ),
         "gp": lambda: optuna.samplers.GPSampler(seed=seed),
         "cmaes": lambda: optuna.samplers.CmaEsSampler(seed=seed),
         "random": lambda: optuna.samplers.RandomSampler(seed=seed),
@@ -167,34 +215,54 @@ def open_study(cfg: SearchConfig) -> optuna.Study:
         SearchError: the storage cannot be opened (see :func:`study_storage`).
     """
     cfg.out.mkdir(parents=True, exist_ok=True)
-    return optuna.create_study(
+    study = optuna.create_study(
         study_name=cfg.study,
         storage=study_storage(cfg),
         direction="maximize",
         sampler=make_sampler(cfg.sampler, cfg.seed),
+        pruner=make_pruner(cfg.pruner, cfg.episodes, cfg.min_resource, cfg.reduction_factor),
         load_if_exists=True,
+    )
+    if n := len(study.trials):
+        # A sampler seeded as the first run was would draw its random designs again (the random
+        # sampler, TPE's start-up trials): a resumed study's sampler is seeded by its trials too.
+        seed = int(np.random.SeedSequence([cfg.seed, n]).generate_state(1)[0])
+        study.sampler = make_sampler(cfg.sampler, seed)
+    return study
+
+
+def surrogate_episodes(
+    cfg: SearchConfig, morph: Morphology, task: str, first: int, episodes: int
+) -> EvalResult:
+    """The configured policy (or expert) on episodes ``first … first + episodes - 1`` of a design.
+
+    Episode ``k`` is seed ``HELD_OUT_SEED + cfg.seed + k`` for every design, whichever rung asks.
+    """
+    return evaluate(
+        None if cfg.policy is None else str(cfg.policy),
+        morph,
+        task,
+        episodes=episodes,
+        seed=HELD_OUT_SEED + cfg.seed + first,
+        mode=cfg.objective,
+        workers=cfg.workers,
+        envs_per_worker=cfg.envs_per_worker,
+        image_size=cfg.image_size,
+        backend=cfg.backend,
+        precision=cfg.precision,
     )
 
 
-def surrogate_results(cfg: SearchConfig, morph: Morphology, episodes: int) -> dict[str, EvalResult]:
-    """The evaluation per task of the configured policy (or expert) on one design."""
-    policy = None if cfg.policy is None else str(cfg.policy)
-    return {
-        task: evaluate(
-            policy,
-            morph,
-            task,
-            episodes=episodes,
-            seed=HELD_OUT_SEED + cfg.seed,
-            mode=cfg.objective,
-            workers=cfg.workers,
-            envs_per_worker=cfg.envs_per_worker,
-            image_size=cfg.image_size,
-            backend=cfg.backend,
-            precision=cfg.precision,
-        )
-        for task in TASK_GROUPS[cfg.task]
-    }
+def surrogate_results(
+    cfg: SearchConfig,
+    morph: Morphology,
+    episodes: int,
+    evaluator: Evaluator | None = None,
+    first: int = 0,
+) -> dict[str, EvalResult]:
+    """Per task, the configured policy (or ``evaluator``) on episodes ``first …`` of one design."""
+    run = evaluator or functools.partial(surrogate_episodes, cfg)
+    return {task: run(morph, task, first, episodes) for task in TASK_GROUPS[cfg.task]}
 
 
 def surrogate(cfg: SearchConfig, morph: Morphology, episodes: int) -> dict[str, float]:
@@ -202,34 +270,53 @@ def surrogate(cfg: SearchConfig, morph: Morphology, episodes: int) -> dict[str, 
     return {t: r.success_rate for t, r in surrogate_results(cfg, morph, episodes).items()}
 
 
-def _score(cfg: SearchConfig, deltas: dict[str, float], objective: Objective | None) -> dict:
+def _rung(
+    cfg: SearchConfig,
+    deltas: dict[str, float],
+    first: int,
+    stop: int,
+    evaluator: Evaluator | None,
+    objective: Objective | None,
+) -> dict[str, EvalResult] | float:
+    """One job of the pool: episodes ``first … stop - 1`` of a design, or ``objective``'s value."""
     morph = Morphology.from_any(deltas)
     if objective is not None:
-        return {"value": float(objective(morph)), "per_task": {}, "diagnostics": {}}
-    results = surrogate_results(cfg, morph, cfg.episodes)
-    per_task = {t: r.success_rate for t, r in results.items()}
-    return {
-        "value": float(np.mean(list(per_task.values()))),
-        "per_task": per_task,
-        "diagnostics": {t: r.diagnostics() for t, r in results.items()},
-    }
+        return float(objective(morph))
+    return surrogate_results(cfg, morph, stop - first, evaluator, first)
 
 
 def _suggest(trial: optuna.Trial) -> dict[str, float]:
     return {link: trial.suggest_float(link, *DELTA_RANGES[link]) for link in LINKS}
 
 
-def search(cfg: SearchConfig, objective: Objective | None = None) -> dict[str, Any]:
+def search(
+    cfg: SearchConfig, objective: Objective | None = None, evaluator: Evaluator | None = None
+) -> dict[str, Any]:
     """Runs (or resumes) the study to ``cfg.budget`` finished trials; returns the best designs.
 
-    ``objective`` replaces the surrogate (a function of the design; used by tests and for cheap
-    objectives); it must be picklable when ``parallel > 1``.
+    ``objective`` replaces the surrogate by a function of the design (tests, cheap objectives; no
+    episodes, so no pruner); ``evaluator`` replaces the episodes' evaluator (see
+    :data:`optimize.pruning.Evaluator`). Either must be picklable when ``parallel > 1``.
 
     Raises:
         SearchError: the policy path is missing or unreadable (before the study opens), the
-            storage cannot be opened, or no trial of the study completed (``best.json`` is still
-            written; the message holds the first failed trial's error).
+            storage cannot be opened, ``objective`` is given with a pruner, or no trial of the
+            study completed (``best.json`` is still written; the message holds the first failed
+            trial's error).
     """
+    study = run_study(cfg, objective, evaluator)
+    summary = summarize(cfg, study, objective, evaluator)
+    if summary["complete"] == 0:
+        raise SearchError(_no_trial_completed(cfg, study))
+    return summary
+
+
+def run_study(
+    cfg: SearchConfig, objective: Objective | None = None, evaluator: Evaluator | None = None
+) -> optuna.Study:
+    """The trials of :func:`search` without its top-k re-evaluation; returns the study."""
+    if objective is not None and (evaluator is not None or cfg.pruner != "none"):
+        raise SearchError("an objective replaces the episodes: it takes no evaluator nor pruner")
     if cfg.policy is not None:
         _check_policy(cfg.policy)
     study = open_study(cfg)
@@ -240,52 +327,139 @@ def search(cfg: SearchConfig, objective: Objective | None = None) -> dict[str, A
     if not study.trials:
         study.enqueue_trial(Morphology.human().to_dict(), user_attrs={"baseline": "human"})
     finished = [t for t in study.trials if t.state.is_finished()]
-    todo = cfg.budget - len(finished)
-    if finished:
+    room = max(cfg.budget - len(finished), 0)
+    orphans = [t for t in study.trials if is_orphan(t)][:room]
+    resumed = []
+    for frozen in orphans:
+        trial = adopt(study, frozen)
+        if trial is not None:
+            results, reported = stored_results(frozen), frozen.last_step or 0
+            resumed.append(Progress(trial, _suggest(trial), results, reported))
+    todo = room - len(resumed)
+    if finished or resumed:
         print(
-            f"search: resuming study {cfg.study!r}, {len(finished)} trial(s) done, {max(todo, 0)} to go"
+            f"search: resuming study {cfg.study!r}, {len(finished)} trial(s) done, "
+            f"{len(resumed)} interrupted one(s) picked up, {todo} to go"
         )
-    bar = tqdm(total=cfg.budget, initial=len(finished), desc=f"search {cfg.task}", unit="design")
-    t0 = time.perf_counter()
-    ctx = mp.get_context("spawn")
-    with (
-        cf.ProcessPoolExecutor(cfg.parallel, mp_context=ctx)
-        if cfg.parallel > 1
-        else _Inline() as pool
-    ):
-        running: dict[cf.Future, optuna.Trial] = {}
-        while todo > 0 or running:
-            while todo > 0 and len(running) < cfg.parallel:
-                trial = study.ask()
-                running[pool.submit(_score, cfg, _suggest(trial), objective)] = trial
-                todo -= 1
-            done, _ = cf.wait(list(running), return_when=cf.FIRST_COMPLETED)
-            for future in done:
-                trial = running.pop(future)
-                try:
-                    result = future.result()
-                except Exception as exc:
-                    trial.set_user_attr("error", "".join(traceback.format_exception(exc))[-2000:])
-                    study.tell(trial, state=optuna.trial.TrialState.FAIL)
-                else:
-                    trial.set_user_attr("per_task", result["per_task"])
-                    trial.set_user_attr("diagnostics", result["diagnostics"])
-                    study.tell(trial, result["value"])
-                bar.update()
-                best = (
-                    study.best_value
-                    if any(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
-                    else float("nan")
-                )
-                bar.set_postfix(
-                    best=f"{best:.3f}",
-                    designs_per_min=f"{bar.n / ((time.perf_counter() - t0) / 60):.1f}",
-                )
-    bar.close()
-    summary = summarize(cfg, study, objective)
-    if summary["complete"] == 0:
-        raise SearchError(_no_trial_completed(cfg, study))
-    return summary
+    if cfg.pruner != "none":
+        print(f"search: pruner {cfg.pruner}, rungs of {' → '.join(map(str, cfg.rungs))} episodes")
+    _Loop(cfg, study, objective, evaluator, len(finished)).run(resumed, todo)
+    return study
+
+
+class _Loop:
+    """Keeps up to ``cfg.parallel`` trials in flight, one rung (a pool job) per trial at a time."""
+
+    def __init__(
+        self,
+        cfg: SearchConfig,
+        study: optuna.Study,
+        objective: Objective | None,
+        evaluator: Evaluator | None,
+        finished: int,
+    ) -> None:
+        self.cfg, self.study, self.objective, self.evaluator = cfg, study, objective, evaluator
+        self.rungs = cfg.rungs
+        self.running: dict[cf.Future, tuple[Progress, int]] = {}
+        self.live: dict[int, Progress] = {}  # claimed and not told: released if the loop dies
+        self.bar = tqdm(
+            total=cfg.budget, initial=finished, desc=f"search {cfg.task}", unit="design"
+        )
+        self.t0 = time.perf_counter()
+
+    def run(self, resumed: list[Progress], todo: int) -> None:
+        cfg = self.cfg
+        ctx = mp.get_context("spawn")
+        pool = (
+            cf.ProcessPoolExecutor(cfg.parallel, mp_context=ctx) if cfg.parallel > 1 else _Inline()
+        )
+        try:
+            with pool:
+                for p in resumed:
+                    self.live[p.trial.number] = p
+                    if p.episodes == 0 or not self._stopped(p):
+                        self._next(pool, p)
+                while todo > 0 or self.running:
+                    while todo > 0 and len(self.running) < cfg.parallel:
+                        trial = self.study.ask()
+                        trial.set_user_attr("owner", owner())
+                        p = Progress(trial, _suggest(trial))
+                        self.live[trial.number] = p
+                        self._next(pool, p)
+                        todo -= 1
+                    done, _ = cf.wait(list(self.running), return_when=cf.FIRST_COMPLETED)
+                    for future in done:
+                        p, first = self.running.pop(future)
+                        self._rung_done(pool, p, first, future)
+        except BaseException:
+            release(p.trial for p in self.live.values())
+            raise
+        finally:
+            self.bar.close()
+
+    def _next(self, pool: Any, p: Progress) -> None:
+        """Submits the next rung of ``p``, or tells it complete when it has all its episodes."""
+        if p.episodes >= self.rungs[-1]:
+            self._tell(p, optuna.trial.TrialState.COMPLETE)
+            return
+        stop = next(r for r in self.rungs if r > p.episodes)
+        args = (self.cfg, p.deltas, p.episodes, stop, self.evaluator, self.objective)
+        self.running[pool.submit(_rung, *args)] = (p, p.episodes)
+
+    def _rung_done(self, pool: Any, p: Progress, first: int, future: cf.Future) -> None:
+        try:
+            result = future.result()
+        except Exception as exc:
+            p.trial.set_user_attr("error", "".join(traceback.format_exception(exc))[-2000:])
+            self._tell(p, optuna.trial.TrialState.FAIL)
+            return
+        if isinstance(result, float):  # an objective: no episodes
+            self._tell(p, optuna.trial.TrialState.COMPLETE, result)
+            return
+        p.add(result)
+        if p.episodes < self.rungs[-1]:
+            p.record_rung(first)
+            if self._stopped(p):
+                return
+        self._next(pool, p)
+
+    def _stopped(self, p: Progress) -> bool:
+        """Reports ``p``'s running success at its episodes; tells it PRUNED if the pruner says so."""
+        if p.reported != p.episodes:
+            p.trial.report(p.value, step=p.episodes)
+            p.reported = p.episodes
+        if not p.trial.should_prune():
+            return False
+        self._tell(p, optuna.trial.TrialState.PRUNED)
+        return True
+
+    def _tell(
+        self, p: Progress, state: optuna.trial.TrialState, value: float | None = None
+    ) -> None:
+        """Tells ``p``'s end; a complete or pruned trial keeps what it measured, as the report reads it."""
+        if state != optuna.trial.TrialState.FAIL:
+            p.trial.set_user_attr("per_task", {t: r.success_rate for t, r in p.results.items()})
+            p.trial.set_user_attr("diagnostics", {t: r.diagnostics() for t, r in p.results.items()})
+            if p.results:
+                p.record_cost()
+        if state == optuna.trial.TrialState.COMPLETE:
+            self.study.tell(p.trial, p.value if value is None else value)
+        else:
+            self.study.tell(p.trial, state=state)
+        del self.live[p.trial.number]
+        self.bar.update()
+        trials = self.study.get_trials(deepcopy=False)
+        complete = [
+            t.value
+            for t in trials
+            if t.state == optuna.trial.TrialState.COMPLETE and t.value is not None
+        ]
+        pruned = sum(t.state == optuna.trial.TrialState.PRUNED for t in trials)
+        self.bar.set_postfix(
+            best=f"{max(complete):.3f}" if complete else "nan",
+            designs_per_min=f"{self.bar.n / ((time.perf_counter() - self.t0) / 60):.1f}",
+            **({"pruned": pruned} if self.cfg.pruner != "none" else {}),
+        )
 
 
 def _check_policy(path: Path) -> None:
@@ -329,21 +503,25 @@ class _Inline:
 
 
 def summarize(
-    cfg: SearchConfig, study: optuna.Study, objective: Objective | None
+    cfg: SearchConfig,
+    study: optuna.Study,
+    objective: Objective | None = None,
+    evaluator: Evaluator | None = None,
 ) -> dict[str, Any]:
     """Re-evaluates the top-k designs with more episodes and writes ``best.json``."""
     complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     complete.sort(key=lambda t: t.value, reverse=True)
     human = next((t for t in complete if t.user_attrs.get("baseline") == "human"), None)
-    rows = []
+    rows, top_k_steps = [], 0
     for trial in complete[: cfg.top_k]:
         morph = Morphology.from_any({k: trial.params[k] for k in LINKS})
         diagnostics: dict[str, Any] = {}
         if objective is None:
-            results = surrogate_results(cfg, morph, cfg.top_k_episodes)
+            results = surrogate_results(cfg, morph, cfg.top_k_episodes, evaluator)
             per_task = {t: r.success_rate for t, r in results.items()}
             diagnostics = {t: r.diagnostics() for t, r in results.items()}
             value = float(np.mean(list(per_task.values())))
+            top_k_steps += sum(sum(r.steps) for r in results.values())
         else:
             per_task, value = {}, float(objective(morph))
         rows.append(
@@ -365,6 +543,9 @@ def summarize(
         "trials": len(study.trials),
         "complete": len(complete),
         "failed": sum(t.state == optuna.trial.TrialState.FAIL for t in study.trials),
+        "pruned": sum(t.state == optuna.trial.TrialState.PRUNED for t in study.trials),
+        "env_steps": total_env_steps(study),
+        "top_k_env_steps": top_k_steps,
         "human": None
         if human is None
         else {
