@@ -18,7 +18,7 @@ FORMAT_VERSION = 2  # 2: privileged ee_cmd
 SHARD_PREFIX = "shard-"
 SHARD_SUFFIX = ".hdf5"
 #: How an episode was made (episode attribute ``source``).
-SOURCES = ("expert", "expert+noise", "policy+expert-labels")
+SOURCES = ("expert", "expert+noise", "policy+expert-labels", "expert-perturbed")
 
 
 class Episode:

@@ -313,6 +313,12 @@ class MorphEnv(gym.Env):
             np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))
         )
 
+    def observe(self) -> dict[str, Any]:
+        """The observation of the current simulator state, e.g. after a state was set by hand
+        (``magic perturb`` renders expert-labelled states this way); ``step`` and ``reset``
+        return the same dict."""
+        return self._observe()
+
     def _observe(self) -> dict[str, Any]:
         assert self._onboard is not None
         self._onboard.update_scene(self.data, camera="onboard")

@@ -37,6 +37,7 @@ from matplotlib.figure import Figure
 from morphgym import Morphology
 from morphgym.collect import CollectConfig, collect
 from morphgym.dataset import read_shard_attrs, shard_paths
+from morphgym.perturb import PerturbConfig, perturb
 from optimize.dagger import DaggerConfig, dagger
 from optimize.evaluate import HELD_OUT_SEED, EvalResult, evaluate, wilson_interval
 from optimize.experiments import fmt_design, random_designs
@@ -83,6 +84,7 @@ ARMS: dict[str, dict[str, Any]] = {
     },
     "dart": {"collect": {"noise_xyz": 0.005, "noise_rot": 0.03, "kick_prob": 0.05}},
     "slerp": {"collect": {"rotation_schedule": "slerp"}},
+    "perturb-32": {"perturb": {"frames": 32, "joints": 0.2}},
 }
 DEFAULT_ARM = "paper"
 
@@ -124,7 +126,7 @@ class Args:
 
 def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
     """The PRISMConfig of ``arm`` at ``scale`` (the paper's PRISM plus the arm's fields)."""
-    fields = {k: v for k, v in ARMS[arm].items() if k not in ("collect", "dagger")}
+    fields = {k: v for k, v in ARMS[arm].items() if k not in ("collect", "dagger", "perturb")}
     base = PRISMConfig(out=out, steps=scale.steps, batch_size=scale.batch_size, seed=seed)
     model = dataclasses.replace(base.model, **fields.pop("model", {}))
     augment = dataclasses.replace(base.augment, **fields.pop("augment", {}))
@@ -151,6 +153,15 @@ def arm_data(arm: str, root: Path, scale: Scale, workers: int) -> tuple[Path, fl
     # times shared among the workers.
     units = [read_shard_attrs(p) for p in shard_paths(cfg.out)]
     return cfg.out, sum(u["wall_s"] for u in units) / workers
+
+
+def perturbed_data(arm: str, data: Path, workers: int) -> tuple[Path, float]:
+    """The arm's expert-labelled states near the demonstrations of ``data`` (``perturb`` fields,
+    ``magic perturb``), made or resumed; the folder and its wall [s] shared among the workers."""
+    fields = ARMS[arm]["perturb"]
+    name = data.name + "".join(f"-perturb{k}{v}" for k, v in sorted(fields.items()))
+    summary = perturb(PerturbConfig(data=data, out=data.parent / name, workers=workers, **fields))
+    return data.parent / name, summary["wall_s"] / workers
 
 
 def dagger_rounds(arm: str, start: Path, data: Path, workers: int) -> tuple[Path, float]:
@@ -250,11 +261,15 @@ def main(args: Args) -> dict[str, Any]:
     rows, datasets = [], {}
     for arm in arms:
         data, collect_s = arm_data(arm, root, scale, args.workers)
-        if data not in datasets:
-            datasets[data] = PrismDataset(data, cache_images=scale.episodes <= 2000)
+        sources = [data]
+        if "perturb" in ARMS[arm]:
+            extra, perturb_s = perturbed_data(arm, data, args.workers)
+            sources, collect_s = [data, extra], collect_s + perturb_s
+        if tuple(sources) not in datasets:
+            datasets[tuple(sources)] = PrismDataset(sources, cache_images=scale.episodes <= 2000)
         for seed in args.seeds:
             cfg = arm_config(arm, scale, seed, root / f"{arm}-s{seed}")
-            train_s = train(cfg, datasets[data])
+            train_s = train(cfg, datasets[tuple(sources)])
             policy = cfg.out
             if "dagger" in ARMS[arm]:
                 policy, dagger_s = dagger_rounds(arm, cfg.out, data, args.workers)

@@ -120,6 +120,12 @@ class Expert(abc.ABC):
         wp = self.plan[min(self._k, len(self.plan) - 1)]
         return self._action_towards(wp)
 
+    def label(self) -> np.ndarray:
+        """The action (8,) towards the active waypoint from the current state, without advancing
+        the plan or its counters: the expert's answer at a state it did not itself reach (DAgger,
+        ``magic perturb``). Call it after the controller was reset to the measured arm."""
+        return self._action_towards(self.plan[min(self._k, len(self.plan) - 1)])
+
     def _advance(self) -> None:
         self._k += 1
         self._steps_on = self._held = 0

@@ -1,0 +1,197 @@
+"""Expert labels around the demonstrations: ``magic perturb`` and :func:`perturb`.
+
+A demonstration shows the expert's action only on the states the expert itself visits: the hand on
+its straight path, then 20 steps still at the goal. A policy that is a few centimetres off sees
+states no demonstration holds, and a one-frame onboard policy has no way back (docs/results.md,
+"What makes π_R see"). This pass adds, for each demonstration, ``frames`` states near it: a
+recorded state with each arm joint moved uniformly within ±s rad, s drawn per frame in
+[0.05, 1] × ``joints`` (collision-free, the hand above the table, as the reach reset draws its
+start), rendered from the onboard camera and labelled with the expert's action there, i.e. the
+correction back to the goal. Nothing is simulated forward, so a frame costs one render. It is
+DART's idea (Laskey et al. 2017) without the rollouts, and the diversity of hand poses it adds is
+what an image encoder needs to read the hand's pose on new episodes. Beyond the paper.
+
+Each shard of the source dataset gives one shard of the same name in ``out`` (written atomically);
+a rerun skips the shards on disk. Its episodes have ``source = "expert-perturbed"`` (one episode of
+``frames`` unrelated steps per demonstration, same seed and design) and are kept by the PRISM reader
+like relabelled rollouts. Reach only: in the manipulation tasks the object is in the hand or on the
+table, and moving the arm without simulating would leave it floating.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+import json
+import multiprocessing as mp
+import time
+from pathlib import Path
+from typing import Annotated, Any
+
+import h5py
+import numpy as np
+import tyro
+from tqdm import tqdm
+
+from morphgym.dataset import SOURCES, Episode, read_shard_attrs, shard_paths, write_shard
+from morphgym.errors import EnvConfigError
+from morphgym.morphology import Morphology
+
+SOURCE = SOURCES[3]  # "expert-perturbed"
+TASK = "reach"
+
+
+@dataclasses.dataclass(frozen=True)
+class PerturbConfig:
+    """Expert-labelled frames near each demonstration of a reach dataset (docs/collection.md)."""
+
+    data: Annotated[Path, tyro.conf.arg(help="the expert reach dataset folder (magic collect)")]
+    out: Annotated[Path, tyro.conf.arg(help="folder of the perturbed shards")]
+    frames: Annotated[int, tyro.conf.arg(help="perturbed states per demonstration")] = 32
+    joints: Annotated[
+        float, tyro.conf.arg(help="half-width of the uniform noise on each arm joint [rad]")
+    ] = 0.2
+    seed: Annotated[int, tyro.conf.arg(help="seed of the draws (with each episode's seed)")] = 0
+    workers: Annotated[int, tyro.conf.arg(help="parallel worker processes")] = 1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "data", Path(self.data))
+        object.__setattr__(self, "out", Path(self.out))
+        if self.frames < 1 or self.workers < 1:
+            raise EnvConfigError(
+                f"frames and workers must be >= 1, got frames={self.frames}, workers={self.workers}"
+            )
+        if not (np.isfinite(self.joints) and 0 < self.joints <= 1.0):
+            raise EnvConfigError(f"joints must lie in (0, 1] rad, got {self.joints}")
+        if self.out.resolve() == self.data.resolve():
+            raise EnvConfigError(
+                f"out {str(self.out)!r} is the source folder; write the perturbed shards apart"
+            )
+
+    def key(self) -> dict[str, Any]:
+        """The settings that define the frames; a rerun into the same folder must match."""
+        return {"data": str(self.data), "frames": self.frames, "joints": self.joints,
+                "seed": self.seed}  # fmt: skip
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _env(image_size: int) -> tuple[Any, Any]:
+    import gymnasium as gym
+
+    from morphgym.experts import make_expert
+    from morphgym.registration import ENV_IDS
+
+    if _WORKER.get("size") != image_size:
+        env = gym.make(ENV_IDS[TASK], morph=None, image_size=image_size)
+        _WORKER.update(size=image_size, env=env, expert=make_expert(env))
+    return _WORKER["env"], _WORKER["expert"]
+
+
+def perturbed_episode(
+    env: Any, expert: Any, group: h5py.Group, frames: int, joints: float, rng: np.random.Generator
+) -> Episode:
+    """``frames`` expert-labelled states near the recorded episode ``group`` of a reach shard."""
+    from morphgym.mjcf import mjcf_sha1
+
+    u = env.unwrapped
+    morph = Morphology.from_any(np.asarray(group.attrs["morph"], dtype=float).tolist())
+    qpos, goal = group["qpos"][:], group["obs/goal"][0]
+    u.reset(seed=int(group.attrs["seed"]), options={"morph": morph})
+    u.task.goal_pose = goal.astype(np.float64)
+    u.data.mocap_pos[u.scene.goal_mocap] = goal[:3]
+    expert.reset()
+    episode = Episode(TASK, int(group.attrs["seed"]), morph.to_array(), mjcf_sha1(morph, TASK))
+    episode.source, episode.success = SOURCE, True
+    for t in rng.integers(0, len(qpos), size=frames):
+        u.data.qpos[:] = qpos[t]
+        u.data.qvel[:] = 0.0
+        u.set_arm(qpos[t][u.scene.arm_qpos])
+        u.perturb_arm(rng, joints * rng.uniform(0.05, 1.0))  # near and far from the path
+        u.forward()
+        u.controller.reset(u.data)
+        episode.add(u.observe(), expert.label(), u.data.qpos, u.data.qvel)
+    return episode
+
+
+def perturb_shard(cfg_key: dict[str, Any], source: str, out: str) -> dict[str, Any]:
+    """Writes the perturbed twin of the shard ``source`` at ``out``; returns its statistics."""
+    t0 = time.perf_counter()
+    attrs = read_shard_attrs(Path(source))
+    image_size = int(attrs["image_size"])
+    env, expert = _env(image_size)
+    episodes = []
+    with h5py.File(source, "r") as f:
+        names = sorted(f["data"], key=lambda name: int(name.split("_")[1]))
+        for name in names:
+            group = f["data"][name]
+            if str(group.attrs.get("task", TASK)) != TASK:
+                raise EnvConfigError(f"{source}: episode {name} is not a reach episode")
+            rng = np.random.default_rng([cfg_key["seed"], int(group.attrs["seed"]), 0x9E27])
+            episodes.append(
+                perturbed_episode(env, expert, group, cfg_key["frames"], cfg_key["joints"], rng)
+            )
+    stats = {"source": Path(source).name, "episodes": len(episodes),
+             "frames": sum(len(e) for e in episodes), "wall_s": time.perf_counter() - t0}  # fmt: skip
+    write_shard(Path(out), episodes, {**stats, "config": cfg_key}, attrs["env_id"], image_size)
+    return stats
+
+
+def perturb(cfg: PerturbConfig) -> dict[str, Any]:
+    """Runs the pass (resuming what is on disk) and returns its summary (also ``perturb.json``)."""
+    sources = shard_paths(cfg.data)
+    if not sources:
+        raise EnvConfigError(f"no shard-*.hdf5 in {str(cfg.data)!r}: collect a dataset first")
+    task = read_shard_attrs(sources[0]).get("env_id", "")
+    if "Reach" not in str(task):
+        raise EnvConfigError(f"{str(cfg.data)!r} holds {task!r}; magic perturb needs reach")
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    meta = cfg.out / "perturb.json"
+    if meta.exists() and json.loads(meta.read_text())["config"] != cfg.key():
+        raise EnvConfigError(
+            f"{str(cfg.out)!r} holds frames of other settings {json.loads(meta.read_text())}; "
+            "choose another out"
+        )
+    meta.write_text(json.dumps({"config": cfg.key()}, indent=1))
+    todo = [p for p in sources if not (cfg.out / p.name).exists()]
+    bar = tqdm(total=len(sources), initial=len(sources) - len(todo), unit="shard", desc="perturb")
+    if cfg.workers == 1:
+        for path in todo:
+            perturb_shard(cfg.key(), str(path), str(cfg.out / path.name))
+            bar.update(1)
+    else:
+        # spawn: a forked worker must not inherit a parent's GL context (docs/robot.md).
+        ctx = mp.get_context("spawn")
+        with cf.ProcessPoolExecutor(cfg.workers, mp_context=ctx) as pool:
+            jobs = [
+                pool.submit(perturb_shard, cfg.key(), str(p), str(cfg.out / p.name)) for p in todo
+            ]
+            for job in cf.as_completed(jobs):
+                job.result()
+                bar.update(1)
+    bar.close()
+    shards = [read_shard_attrs(cfg.out / p.name) for p in sources]
+    summary = {
+        "config": cfg.key(),
+        "shards": len(shards),
+        "episodes": sum(int(s["episodes"]) for s in shards),
+        "frames": sum(int(s["frames"]) for s in shards),
+        "wall_s": sum(float(s["wall_s"]) for s in shards),
+    }
+    meta.write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    cfg = tyro.cli(PerturbConfig, args=argv, description=__doc__.splitlines()[0])
+    try:
+        summary = perturb(cfg)
+    except EnvConfigError as err:
+        print(f"magic perturb: {err}")
+        return 2
+    print(
+        f"magic perturb: {summary['frames']} frames near {summary['episodes']} demonstrations "
+        f"in {cfg.out}"
+    )
+    return 0
