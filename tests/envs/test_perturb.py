@@ -85,9 +85,7 @@ def test_rerun_resumes_and_settings_must_match(reach_data, tmp_path):
     assert all(again[n] == first[n] for n in first if n != victim.name)  # the rest is kept
     with h5py.File(victim, "r") as f:
         np.testing.assert_array_equal(f["data/demo_0/actions"][:], before)  # same draws
-    assert json.loads((out / "perturb.json").read_text())["frames"] == 2 * len(
-        episodes(reach_data)
-    )
+    assert json.loads((out / "perturb.json").read_text())["frames"] == 2 * len(episodes(reach_data))
     with pytest.raises(EnvConfigError, match="other settings"):
         perturb(PerturbConfig(data=reach_data, out=out, frames=3, joints=0.1, seed=3))
 
