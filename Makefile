@@ -12,8 +12,7 @@ look: setup
 	.venv/bin/magic demo
 
 test: setup
-	.venv/bin/ruff check . && .venv/bin/ruff format --check envs optimize tests/envs examples bench
-	.venv/bin/python -m pytest -q
+	.venv/bin/ruff check . && .venv/bin/ruff format --check . && .venv/bin/mypy && .venv/bin/python -m pytest -q
 
 lint: setup
 	.venv/bin/ruff check . && .venv/bin/ruff format --check .

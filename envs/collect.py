@@ -16,9 +16,9 @@ import dataclasses
 import json
 import multiprocessing as mp
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal, cast
 
 import gymnasium as gym
 import h5py
@@ -44,6 +44,9 @@ from morphgym.mjcf import TASKS, build_model, mjcf_sha1
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
 from morphgym.spatial import axis_angle_quat, quat_mul
+
+if TYPE_CHECKING:
+    from morphgym.env import MorphEnv
 
 NOISE_FIELDS = ("noise_xyz", "noise_rot", "kick_prob")
 KICK_SCALE = 4.0  # a kick is this many times the step noise
@@ -174,7 +177,7 @@ def run_episode(
     """
     obs, info = env.reset(seed=seed)
     expert.reset(obs, info)
-    u = env.unwrapped
+    u = cast("MorphEnv", env.unwrapped)
     episode = Episode(u.task_name, seed, u.morph.to_array(), mjcf_sha1(u.morph, u.task_name))
     rng = np.random.default_rng([seed, 0xDA27])
     if noise:
@@ -250,7 +253,9 @@ def _pipelined(
             yield result(handle)
 
 
-def _process_results(cfg: CollectConfig, units: Iterator[int]) -> Iterator[dict[str, Any]]:
+def _process_results(
+    cfg: CollectConfig, units: Iterator[int]
+) -> Generator[dict[str, Any], None, None]:
     key, out = cfg.dataset_key(), str(cfg.out)
     if cfg.workers == 1:  # in this process: no pickling, and a kill leaves no orphan workers
         for unit in units:
@@ -275,7 +280,7 @@ def _process_results(cfg: CollectConfig, units: Iterator[int]) -> Iterator[dict[
             pool.shutdown(cancel_futures=True)
 
 
-def _ray_results(cfg: CollectConfig, units: Iterator[int]) -> Iterator[dict[str, Any]]:
+def _ray_results(cfg: CollectConfig, units: Iterator[int]) -> Generator[dict[str, Any], None, None]:
     import ray
 
     if not ray.is_initialized():
@@ -465,7 +470,9 @@ def write_videos(folder: Path, count: int) -> list[Path]:
                             onboard.update_scene(data, camera="onboard")
                             frames.append(np.concatenate([renderer.render(), onboard.render()], 1))
                 video = out / f"{g.attrs['task']}_seed{int(g.attrs['seed'])}.mp4"
-                imageio.mimwrite(video, frames, fps=int(C.CONTROL_HZ), macro_block_size=1)
+                # imageio's stub wants List[ArrayLike] (invariant); its docs take any sequence
+                # of arrays.
+                imageio.mimwrite(video, frames, fps=int(C.CONTROL_HZ), macro_block_size=1)  # type: ignore[arg-type]
                 written.append(video)
     return written
 

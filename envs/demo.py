@@ -68,10 +68,13 @@ def run_demo(cfg: DemoConfig) -> Path:
             obs, info = env.reset(seed=cfg.seed)
             expert.reset(obs, info)
             overview = env.render()
+            assert isinstance(overview, np.ndarray)  # render_mode="rgb_array"
             row.append(_side_by_side(overview[::2, ::2], obs["image"]))
             for _ in range(cfg.steps):
                 obs, _, terminated, truncated, info = env.step(expert.act(obs))
-                frames.append(_side_by_side(env.render(), obs["image"]))
+                frame = env.render()
+                assert isinstance(frame, np.ndarray)
+                frames.append(_side_by_side(frame, obs["image"]))
                 steps += 1
                 if terminated or truncated:
                     break
@@ -81,7 +84,8 @@ def run_demo(cfg: DemoConfig) -> Path:
             env.close()
         tiles.append(np.concatenate(row, axis=1))
         video = cfg.out / f"{name}.mp4"
-        imageio.mimwrite(video, frames, fps=20, macro_block_size=1)
+        # imageio's stub wants List[ArrayLike] (invariant); its docs take any sequence of arrays.
+        imageio.mimwrite(video, frames, fps=20, macro_block_size=1)  # type: ignore[arg-type]
         summary[name] = {
             "morph": morph.to_dict(),
             "lengths": morph.lengths(),

@@ -206,6 +206,7 @@ class MorphEnv(gym.Env):
             key = (max(error, 0.01), bend - margin)
             if best_key is None or key < best_key:
                 best, best_key = q, key
+        assert best is not None  # C.ARM_SEED_BENDS is not empty
         self.set_arm(best)
 
     def perturb_arm(self, rng: np.random.Generator, noise: float, tries: int = 50) -> None:
@@ -222,6 +223,7 @@ class MorphEnv(gym.Env):
 
     def _arm_touches(self) -> bool:
         arm = self.scene.arm_bodies
+        assert self.model is not None  # set by _load in __init__
         for i in range(self.data.ncon):
             b1 = self.model.geom_bodyid[self.data.contact.geom1[i]]
             b2 = self.model.geom_bodyid[self.data.contact.geom2[i]]

@@ -18,7 +18,7 @@ import collections
 import dataclasses
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any, cast
 
 import gymnasium as gym
 import imageio.v2 as imageio
@@ -34,6 +34,9 @@ from morphgym.mjcf import ROBOT_GEOM_GROUP, TASKS
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
 from morphgym.spatial import QUAT_DOWN, quat_angle
+
+if TYPE_CHECKING:
+    from morphgym.env import MorphEnv
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,7 +107,7 @@ def _tile(overview: np.ndarray, onboard: np.ndarray) -> np.ndarray:
 
 def reachability(morph: Morphology, points: int, seed: int) -> float:
     """Fraction of reach-workspace points (gripper down) that reset-time IK reaches."""
-    env = gym.make(ENV_IDS["reach"], morph=morph, image_size=16).unwrapped
+    env = cast("MorphEnv", gym.make(ENV_IDS["reach"], morph=morph, image_size=16).unwrapped)
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     reached = 0
@@ -139,7 +142,7 @@ def inspect(cfg: InspectConfig) -> dict[str, Any]:
             ENV_IDS[task], morph=morph, image_size=cfg.image_size, render_mode="rgb_array"
         )
         expert = make_expert(env)
-        u = env.unwrapped
+        u = cast("MorphEnv", env.unwrapped)
         meter = OcclusionMeter(u.model, cfg.image_size)
         outcomes: collections.Counter[str] = collections.Counter()
         visible: list[float] = []
@@ -148,6 +151,7 @@ def inspect(cfg: InspectConfig) -> dict[str, Any]:
             expert.reset(obs, info)
             if k == 0:
                 overview = env.render()
+                assert isinstance(overview, np.ndarray)  # render_mode="rgb_array"
                 tiles.append(_tile(overview, obs["image"]))
             objtype, ids = _target(u, task)
             while True:

@@ -22,10 +22,11 @@ import time
 import traceback
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, cast
 
 import numpy as np
 import optuna
+import optuna.storages.journal
 import tyro
 from tqdm import tqdm
 
@@ -510,7 +511,8 @@ def summarize(
 ) -> dict[str, Any]:
     """Re-evaluates the top-k designs with more episodes and writes ``best.json``."""
     complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
-    complete.sort(key=lambda t: t.value, reverse=True)
+    # A COMPLETE trial of a single-objective study always has a value.
+    complete.sort(key=lambda t: cast(float, t.value), reverse=True)
     human = next((t for t in complete if t.user_attrs.get("baseline") == "human"), None)
     rows, top_k_steps = [], 0
     for trial in complete[: cfg.top_k]:

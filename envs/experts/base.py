@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import abc
 import dataclasses
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, cast
 
 import mujoco
 import numpy as np
@@ -81,7 +81,7 @@ class Expert(abc.ABC):
                 f"rotation_schedule={rotation_schedule!r} is not one of {list(ROTATION_SCHEDULES)}"
             )
         self.rotation_schedule = rotation_schedule
-        self.env: MorphEnv = env.unwrapped  # type: ignore[assignment]
+        self.env = cast("MorphEnv", env.unwrapped)
         self.plan: list[Waypoint] = []
         self.result = ExpertResult()
         self._k = 0
