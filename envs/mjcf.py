@@ -27,6 +27,10 @@ ROBOT_GEOM_GROUP = 1  # visual group of every robot geom
 _RGBA_ROBOT = (0.82, 0.84, 0.86, 1.0)
 _RGBA_JOINT = (0.25, 0.27, 0.30, 1.0)
 _RGBA_GRIPPER = (0.20, 0.22, 0.25, 1.0)
+# The hand's markers: a yellow palm and a red (left) and a blue (right) finger, so that the onboard
+# camera sees where the hand is and which way it turns (docs/robot.md, "Look").
+_RGBA_PALM = (1.0, 0.85, 0.10, 1.0)
+_RGBA_FINGERS = {"left": (1.0, 0.10, 0.10, 1.0), "right": (0.10, 0.40, 1.0, 1.0)}
 _RGBA_OBJECT = (0.90, 0.25, 0.15, 1.0)
 _RGBA_CABINET = (0.55, 0.42, 0.30, 1.0)
 _RGBA_DOOR = (0.66, 0.52, 0.38, 1.0)
@@ -451,7 +455,7 @@ def _add_hand(gripper: mujoco.MjsBody, length: float) -> None:
     _capsule(
         gripper, "gripper_geom", stem_end, (1.0, 0.0, 0.0), C.LINK_RADII["gripper"], _RGBA_GRIPPER
     )
-    _box(gripper, "palm", (palm_x, 0, 0), C.PALM_HALF, _RGBA_GRIPPER, density=C.LINK_DENSITY)
+    _box(gripper, "palm", (palm_x, 0, 0), C.PALM_HALF, _RGBA_PALM, density=C.LINK_DENSITY)
     gripper.add_site(name="ee", pos=[length, 0, 0], size=[0.006, 0, 0], rgba=[1, 1, 0, 0])
     for side, sign in (("left", 1.0), ("right", -1.0)):
         finger = gripper.add_body(name=f"finger_{side}", pos=[pad_center, 0, 0], gravcomp=1.0)
@@ -469,7 +473,7 @@ def _add_hand(gripper: mujoco.MjsBody, length: float) -> None:
             f"finger_{side}_pad",
             (0, sign * C.FINGER_PAD_HALF[1], 0),
             C.FINGER_PAD_HALF,
-            (0.15, 0.15, 0.17, 1.0),
+            _RGBA_FINGERS[side],
             mass=C.FINGER_MASS,
             condim=4,
             friction=[1.5, 0.02, 0.002],

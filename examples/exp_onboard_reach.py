@@ -84,7 +84,9 @@ ARMS: dict[str, dict[str, Any]] = {
     },
     "dart": {"collect": {"noise_xyz": 0.005, "noise_rot": 0.03, "kick_prob": 0.05}},
     "slerp": {"collect": {"rotation_schedule": "slerp"}},
+    "paper-long": {"steps": 12000},
     "perturb-32": {"perturb": {"frames": 32, "joints": 0.2}},
+    "perturb-32-long": {"perturb": {"frames": 32, "joints": 0.2}, "steps": 12000},
 }
 DEFAULT_ARM = "paper"
 
@@ -285,7 +287,7 @@ def main(args: Args) -> dict[str, Any]:
                 "seed": seed,
                 "config": ARMS[arm],
                 "demonstrations": scale.episodes,
-                "steps": scale.steps,
+                "steps": cfg.steps,
                 "collect_min": collect_s / 60,
                 "train_min": train_s / 60,
                 "human": pooled([human]),
@@ -376,7 +378,8 @@ def write(results: Path, payload: dict[str, Any], name: str = NAME) -> None:
     scale = payload["scale"]
     lines = [
         f"Scale `{scale['name']}`: {scale['episodes']} reach demonstrations on random designs, "
-        f"{scale['image_size']}² images, {scale['steps']} steps × {scale['batch_size']}; "
+        f"{scale['image_size']}² images, {scale['steps']} steps × {scale['batch_size']} (unless "
+        "the row says otherwise); "
         f"{scale['eval_episodes']} held-out episodes (seeds from {payload['eval_seed']}) on the "
         + (
             f"human design and on each of {scale['designs']} random designs."
@@ -384,15 +387,15 @@ def write(results: Path, payload: dict[str, Any], name: str = NAME) -> None:
             else "human design (no random designs in this run)."
         ),
         "",
-        "| arm | seed | π_R human | 95 % CI | π_R random | 95 % CI | π_P human | final dist. "
+        "| arm | seed | steps | π_R human | 95 % CI | π_R random | 95 % CI | π_P human | final dist. "
         "[mm] | final angle [°] | smallest dist. [mm] | align dist. | collect [min] | "
         "train [min] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in payload["rows"]:
         h, rnd = r["human"], r["random"]
         lines.append(
-            f"| {r['arm']} | {r['seed']} | {_rate(h)} | {_ci(h)} | {_rate(rnd)} | {_ci(rnd)} "
+            f"| {r['arm']} | {r['seed']} | {r['steps']} | {_rate(h)} | {_ci(h)} | {_rate(rnd)} | {_ci(rnd)} "
             f"| {r['privileged_human']['success']:.3f} | {_fmt(h['final_distance_mm'])} "
             f"| {_fmt(h['final_angle_deg'], 1)} | {_fmt(h['smallest_distance_mm'])} "
             f"| {_fmt(r['align_distance'], 2)} | {r['collect_min']:.1f} | {r['train_min']:.1f} |"
