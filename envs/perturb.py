@@ -70,7 +70,7 @@ class PerturbConfig:
 
     def key(self) -> dict[str, Any]:
         """The settings that define the frames; a rerun into the same folder must match."""
-        return {"data": str(self.data), "frames": self.frames, "joints": self.joints,
+        return {"data": str(self.data.resolve()), "frames": self.frames, "joints": self.joints,
                 "seed": self.seed}  # fmt: skip
 
 
