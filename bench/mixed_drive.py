@@ -34,6 +34,8 @@ def rollout(env: gym.Env, expert, policy, seed: int, drive: str) -> dict[str, fl
     while True:
         label = expert.act(obs)
         action = np.asarray(policy.act(obs, mode="onboard"), dtype=np.float32).copy()
+        if policy.rotation_action == "target":
+            action = env.unwrapped.delta_action(action)
         if drive == DRIVES[1]:
             action[3:7] = label[3:7]
         elif drive == DRIVES[2]:

@@ -10,7 +10,7 @@ if sys.platform.startswith("linux") and "MUJOCO_GL" not in os.environ:
     os.environ["MUJOCO_GL"] = "egl"
 
 from morphgym.constants import BASE_LENGTHS, DELTA_RANGES, LINKS
-from morphgym.env import MorphEnv
+from morphgym.env import ROTATION_ACTIONS, MorphEnv
 from morphgym.errors import (
     ActionError,
     EnvConfigError,
@@ -32,6 +32,7 @@ __all__ = [
     "ENV_IDS",
     "FAILURE_REASONS",
     "LINKS",
+    "ROTATION_ACTIONS",
     "TASKS",
     "ActionError",
     "EnvConfigError",

@@ -16,7 +16,7 @@ from morphgym.mjcf import TASKS, build_model
 from morphgym.morphology import MorphLike, Morphology
 from morphgym.rendering import CameraRenderer
 from morphgym.scene import Scene
-from morphgym.spatial import shorten_rotation, yaw_quat
+from morphgym.spatial import quat_conj, quat_mul, shorten_rotation, yaw_quat
 from morphgym.tasks import TASK_CLASSES
 
 PRIVILEGED_SIZES: dict[str, int] = {
@@ -33,6 +33,9 @@ PRIVILEGED_KEYS: tuple[str, ...] = tuple(PRIVILEGED_SIZES)
 ACTION_LOW = np.array([-C.MAX_TRANSLATION_STEP] * 3 + [-1.0] * 4 + [0.0], dtype=np.float32)
 ACTION_HIGH = np.array([C.MAX_TRANSLATION_STEP] * 3 + [1.0] * 4 + [1.0], dtype=np.float32)
 IMAGE_SIZE_RANGE = (16, 1024)  # [px]
+#: What the action's quaternion means: a turn of the commanded orientation (the paper) or a
+#: world-frame target orientation (``MorphEnv.delta_action``).
+ROTATION_ACTIONS: tuple[str, ...] = ("delta", "target")
 _SETTLE_STEPS = 60  # physics steps after a reset so that contacts and the servos settle
 
 
@@ -53,6 +56,8 @@ class MorphEnv(gym.Env):
       seeded generator). ``reset(options={"morph": m})`` switches design for that and later resets.
     - ``image_size``: side of the square onboard image [px], 16–1024 (default 150, as the paper).
     - ``render_mode``: ``None`` or ``"rgb_array"`` (the external camera ``overview``, 480×640).
+    - ``rotation_action``: ``"delta"`` (default, the paper) or ``"target"``: what the action's
+      quaternion means (see **Action**).
 
     **Observation** (``Dict``): ``image`` uint8 (S, S, 3) from camera ``onboard``; ``goal`` (7,) the
     reach goal pose (xyz [m], quat wxyz), zeros for other tasks; ``task`` (4,) one-hot over
@@ -67,6 +72,11 @@ class MorphEnv(gym.Env):
     **Action** (Box (8,)): ``dx, dy, dz`` ee displacement in the world frame, each within ±0.04 m;
     a delta-rotation quaternion ``qw, qx, qy, qz`` (normalised here, a zero vector is no rotation;
     rotations over 0.3 rad are shortened to 0.3 rad); finger command 0 (closed) … 1 (open).
+    With ``rotation_action="target"`` the quaternion is instead the ee's target orientation in the
+    world frame: each step the controller turns the commanded orientation towards it by at most the
+    task expert's turn per step (``Expert.rotation_speed``, 0.15 rad; 0.08 for place), so an expert's
+    waypoint orientation, given as the action, moves the arm exactly as its delta does
+    (:meth:`delta_action`). Beyond the paper, whose policy outputs a displacement (docs/robot.md).
     Finite values outside the bounds are clipped; NaN/inf or a wrong shape raise ``ActionError``.
     mink IK turns the target into joint position targets (see :mod:`morphgym.controller`).
 
@@ -86,12 +96,17 @@ class MorphEnv(gym.Env):
         morph: MorphLike | str | None = None,
         image_size: int = 150,
         render_mode: str | None = None,
+        rotation_action: str = "delta",
         **unknown: Any,
     ) -> None:
         if unknown:
             raise TypeError(
                 f"unknown keyword argument(s) {sorted(unknown)}; MorphEnv takes "
-                "morph, image_size, render_mode"
+                "morph, image_size, render_mode, rotation_action"
+            )
+        if rotation_action not in ROTATION_ACTIONS:
+            raise EnvConfigError(
+                f"rotation_action {rotation_action!r} is not one of {list(ROTATION_ACTIONS)}"
             )
         if task not in TASKS:
             raise EnvConfigError(f"unknown task {task!r}; valid tasks are {list(TASKS)}")
@@ -106,6 +121,12 @@ class MorphEnv(gym.Env):
                 f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'"
             )
         self.task_name = task
+        self.rotation_action = rotation_action
+        # The target mode turns as fast as the task's expert (morphgym.experts names no env at
+        # import time, so importing it here makes no cycle).
+        from morphgym.experts import EXPERTS
+
+        self.target_turn = EXPERTS[task].rotation_speed  # [rad per step]
         self.image_size = int(image_size)
         self.render_mode = render_mode
         self.random_morph = isinstance(morph, str) and morph == "random"
@@ -283,8 +304,27 @@ class MorphEnv(gym.Env):
             raise ActionError(f"action has NaN or inf entries: {a.tolist()}")
         return np.clip(a, ACTION_LOW, ACTION_HIGH)
 
+    def delta_action(self, action: Any) -> np.ndarray:
+        """The delta action (8,) float32 that a ``rotation_action="target"`` action means now: its
+        quaternion, a world-frame target orientation, becomes the turn from the commanded orientation
+        (the one the next step displaces) towards it, at most :attr:`target_turn`. A zero
+        quaternion keeps the orientation. ``step`` applies this in the target mode; DAgger uses it
+        to run a target-mode policy in a delta-mode env."""
+        a = self._check_action(action)
+        target = a[3:7]
+        norm = float(np.linalg.norm(target))
+        if norm < 1e-8:
+            turn = np.array([1.0, 0.0, 0.0, 0.0])
+        else:
+            current = self.controller.anchor_ee_pose(self.data).rotation().wxyz
+            turn = quat_mul(target / norm, quat_conj(current))
+            turn = shorten_rotation(turn if turn[0] >= 0 else -turn, self.target_turn)
+        return np.concatenate([a[:3], turn, a[7:]]).astype(np.float32)
+
     def step(self, action: np.ndarray) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         a = self._check_action(action)
+        if self.rotation_action == "target":
+            a = self.delta_action(a).astype(np.float64)
         quat = a[3:7]
         norm = float(np.linalg.norm(quat))
         quat = np.array([1.0, 0.0, 0.0, 0.0]) if norm < 1e-8 else quat / norm

@@ -87,6 +87,13 @@ ARMS: dict[str, dict[str, Any]] = {
     "paper-long": {"steps": 12000},
     "perturb-32": {"perturb": {"frames": 32, "joints": 0.2}},
     "perturb-32-long": {"perturb": {"frames": 32, "joints": 0.2}, "steps": 12000},
+    "target-rot": {"rotation_action": "target"},
+    "perturb-32-target": {"perturb": {"frames": 32, "joints": 0.2}, "rotation_action": "target"},
+    "perturb-32-long-target": {
+        "perturb": {"frames": 32, "joints": 0.2},
+        "steps": 12000,
+        "rotation_action": "target",
+    },
 }
 DEFAULT_ARM = "paper"
 
@@ -340,7 +347,13 @@ def episode_strip(policy: Path, seed: int, image_size: int, path: Path, every: i
     from prism import load_policy
 
     policy_ = load_policy(policy)
-    env = gym.make("MorphReach-v0", morph=None, image_size=image_size, render_mode="rgb_array")
+    env = gym.make(
+        "MorphReach-v0",
+        morph=None,
+        image_size=image_size,
+        render_mode="rgb_array",
+        rotation_action=policy_.rotation_action,
+    )
     obs, _ = env.reset(seed=seed)
     pairs = []
     for step in range(6 * every):

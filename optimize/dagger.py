@@ -122,7 +122,12 @@ def _rollout_unit(
         episode.source = "policy+expert-labels"
         for _ in range(max_steps):
             label = expert.act(obs)
-            executed = label if rng.random() < beta else np.asarray(pol.act(obs, mode=mode))
+            if rng.random() < beta:
+                executed = label
+            else:
+                executed = np.asarray(pol.act(obs, mode=mode))
+                if pol.rotation_action == "target":  # the env and the dataset take a turn
+                    executed = u.delta_action(executed)
             episode.add(obs, label, u.data.qpos, u.data.qvel, executed)
             obs, _, terminated, truncated, info = env.step(executed)
             if terminated or truncated:

@@ -115,7 +115,11 @@ def _run_batch(
         )
     env_id = morphgym.ENV_IDS[task]
     n = min(envs_per_worker, len(seeds))
-    vec = morphgym.make_vec(env_id, [morph] * n, image_size=image_size)
+    # A policy trained with target orientations runs in an env that reads them as such.
+    rotation_action = "delta" if policy is None else policy.rotation_action
+    vec = morphgym.make_vec(
+        env_id, [morph] * n, image_size=image_size, rotation_action=rotation_action
+    )
     envs = vec.envs
     experts = [morphgym.make_expert(e) for e in envs] if mode == "expert" else None
     queue = list(seeds)

@@ -336,6 +336,7 @@ def replay(
                 morph=morph,
                 image_size=scfg.image_size,
                 render_mode="rgb_array",
+                rotation_action="delta" if policy is None else policy.rotation_action,
             )
             side = OVERVIEW_SIZE[0]
             onboard = mujoco.Renderer(env.unwrapped.model, side, side)  # type: ignore[attr-defined]

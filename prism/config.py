@@ -21,6 +21,7 @@ ImageEncoderName = Literal["small", "wide", "keypoint"]
 AlignLossName = Literal["huber", "mse"]
 StopGradient = Literal["none", "onboard", "privileged"]
 AlignReduction = Literal["mean", "sum"]
+RotationAction = Literal["delta", "target"]
 
 _DEVICE = re.compile(r"^(auto|cpu|mps|cuda(:\d+)?)$")
 
@@ -144,6 +145,13 @@ class PRISMConfig:
     """Sampling weight of the hold frames (action moves the hand < 1 mm and turns it < 1°) against
     1 for the others; 1 samples uniformly (the paper). Below 1, the rare frames that carry the
     approach and the rotation are drawn more often. Beyond the paper."""
+    rotation_action: RotationAction = "delta"
+    """What the action's quaternion is: `delta` (the paper), the turn of this step, or `target`, the
+    ee's world-frame target orientation. `target` learns it from the privileged `ee_goal`
+    orientation (every waypoint of an expert has its task's goal orientation) and runs in an env
+    made with `rotation_action="target"`, which turns towards it as fast as the expert does
+    (`MorphEnv.delta_action`); the policy then no longer integrates a turn it must read off the
+    image each step. The evaluator and DAgger follow `Policy.rotation_action`. Beyond the paper."""
     weight_state: float = 0.0
     """Weight of the state-head loss MSE(head(z_R, z_M), s[model.state_head]); needs a state head.
     Beyond the paper."""
@@ -184,6 +192,7 @@ class PRISMConfig:
         _check_choice("align_loss", self.align_loss, AlignLossName)
         _check_choice("stop_gradient", self.stop_gradient, StopGradient)
         _check_choice("align_reduction", self.align_reduction, AlignReduction)
+        _check_choice("rotation_action", self.rotation_action, RotationAction)
         if not _DEVICE.match(str(self.device)):
             raise ConfigError(
                 f"device={self.device!r} is not one of 'auto', 'cpu', 'cuda', 'cuda:N', 'mps'"

@@ -31,8 +31,12 @@ from prism.schema import (
     DATASET_FORMAT_VERSION,
     LOWDIM_WIDTHS,
     PRIVILEGED_KEYS,
+    privileged_columns,
 )
 from prism.stats import Statistics
+
+#: Columns of the flat privileged vector holding the `ee_goal` orientation (quat wxyz).
+EE_GOAL_QUAT = privileged_columns(("ee_goal",))[3:7]
 
 Batch = dict[str, np.ndarray]
 """Arrays by key: `image` (…, H, W, 3) uint8 and `goal`, `task`, `morph`, `privileged`, `action`
@@ -276,6 +280,15 @@ class PrismDataset(torch.utils.data.Dataset):
 
 HOLD_MOTION = 1e-3  # [m]: an action that moves the hand less than this and turns it
 HOLD_TURN = np.deg2rad(1.0)  # [rad] less than this is a hold frame (see `hold_frames`)
+
+
+def with_target_rotation(batch: dict[str, Any]) -> dict[str, Any]:
+    """The batch with its action quaternions replaced by the raw privileged `ee_goal` orientation:
+    the labels of `rotation_action="target"` (`PRISMConfig`). Call it before `MagicModel.prepare`."""
+    action = torch.as_tensor(batch["action"]).clone()
+    privileged = torch.as_tensor(batch["privileged"])
+    action[:, ACTION_QUAT] = privileged[:, EE_GOAL_QUAT].to(action.dtype)
+    return {**batch, "action": action}
 
 
 def hold_frames(actions: np.ndarray) -> np.ndarray:

@@ -126,6 +126,12 @@ class Policy:
         """Device of the weights."""
         return self.model.device
 
+    @property
+    def rotation_action(self) -> str:
+        """What the quaternion of `act`'s action is: `delta` (a turn) or `target` (a world-frame
+        orientation); make the env with the same `rotation_action`."""
+        return self.config.rotation_action
+
     def act(self, obs: Mapping[str, Any], mode: Mode = "onboard") -> np.ndarray:
         """Actions for one observation or a batch, in the env's format.
 

@@ -23,7 +23,7 @@ from tqdm import tqdm
 from prism.augment import augment_images
 from prism.checkpoint import CHECKPOINT_NAME, Checkpoint, load_checkpoint, save_checkpoint
 from prism.config import PRISMConfig
-from prism.data import PrismDataset, StepBatchSampler, hold_frames
+from prism.data import PrismDataset, StepBatchSampler, hold_frames, with_target_rotation
 from prism.errors import ConfigError, DatasetError
 from prism.losses import align_loss, alignment_distance, bc_loss
 from prism.model import MagicModel, build_model
@@ -299,6 +299,8 @@ class Trainer:
         for module in (model.privileged_encoder, model.morph_encoder, model.head):
             module.requires_grad_(not frozen)
         use_amp = cfg.amp and self.device.type == "cuda"
+        if cfg.rotation_action == "target":
+            batch = with_target_rotation(dict(batch))
         inputs = model.prepare(batch)
         if onboard:
             inputs["image"] = augment_images(inputs["image"], cfg.augment, generator)

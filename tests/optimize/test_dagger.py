@@ -58,3 +58,26 @@ def test_bad_settings_name_the_value(expert_run, tmp_path):
         DaggerConfig(policy=root / "run", data=(data,), beta=1.5)
     with pytest.raises(DaggerError, match="missing"):
         DaggerConfig(policy=root / "run", data=(tmp_path / "none",))
+
+
+def test_target_rotation_policy_runs_as_turns(expert_run):
+    """A policy trained with rotation_action="target" outputs orientations; DAgger executes (and
+    records) them as the env's turns, at most the expert's 0.15 rad a step, and the evaluator
+    runs it in a target-mode env."""
+    root, data = expert_run
+    cfg = PRISMConfig(
+        out=root / "run-target", steps=3, batch_size=8, num_workers=0, progress=False,
+        rotation_action="target",
+    )  # fmt: skip
+    Trainer(cfg).fit(data)
+    dg = DaggerConfig(
+        policy=root / "run-target", data=(data,), out=root / "dg-target", rounds=1, episodes=1,
+        beta=0.0, max_steps=5, steps=2, workers=1, unit_size=1,
+    )  # fmt: skip
+    dagger(dg)
+    [shard] = sorted((root / "dg-target" / "round-1" / "data").glob("*.hdf5"))
+    with h5py.File(shard, "r") as f:
+        executed = f["data/demo_0/executed_actions"][:]
+    turns = 2 * np.arccos(np.clip(np.abs(executed[:, 3]), 0.0, 1.0))
+    assert turns.max() <= 0.15 + 1e-4
+    assert len(evaluate(str(root / "run-target"), None, "reach", episodes=1, image_size=24).steps)

@@ -12,6 +12,7 @@ import torch
 from prism_synthetic import random_observation, write_shard
 
 from prism import (
+    PRIVILEGED_KEYS,
     AugmentConfig,
     CheckpointError,
     ConfigError,
@@ -317,3 +318,57 @@ def test_state_weight_without_a_head_is_refused(make_config: MakeConfig) -> None
         make_config(weight_state=1.0)
     with pytest.raises(ConfigError, match="'hand'"):
         ModelConfig(state_head=("hand",))
+
+
+def test_target_rotation_learns_the_goal_orientation(
+    tiny_dir: Path, make_config: MakeConfig
+) -> None:
+    """rotation_action="target": both policies' quaternions approach the privileged ee_goal
+    orientation of each sample (not the action's turn), and the loaded policy says so."""
+    from prism.data import EE_GOAL_QUAT, PrismDataset
+
+    dataset = PrismDataset(tiny_dir)
+    batch = dataset[list(range(len(dataset)))]
+    goal = batch["privileged"][:, EE_GOAL_QUAT]
+    goal = goal / np.linalg.norm(goal, axis=1, keepdims=True)
+
+    def angle(a: np.ndarray, b: np.ndarray) -> float:
+        dots = np.clip(np.abs(np.sum(a * b, axis=1)), 0.0, 1.0)
+        return float(np.mean(2 * np.arccos(dots)))
+
+    errors = {}
+    for mode in ("delta", "target"):
+        cfg = make_config(
+            steps=150,
+            batch_size=16,
+            lr=2e-3,
+            rotation_action=mode,
+            out=make_config().out / mode,
+            model=ModelConfig(embed_dim=32, morph_dim=8, hidden_dim=128),
+            augment=AugmentConfig(prob=0.0),
+        )
+        Trainer(cfg).fit(dataset)
+        policy = load_policy(cfg.out)
+        assert policy.rotation_action == mode
+        obs = {k: batch[k] for k in ("image", "goal", "task", "morph")}
+        splits = np.cumsum(list(PRIVILEGED_KEYS.values()))[:-1]
+        obs["privileged"] = dict(zip(PRIVILEGED_KEYS, np.split(batch["privileged"], splits, 1)))
+        errors[mode] = angle(policy.act(obs, mode="privileged")[:, 3:7], goal)
+    assert errors["target"] < 0.3 * errors["delta"], errors
+
+
+def test_target_rotation_labels_come_from_ee_goal() -> None:
+    """with_target_rotation swaps only the quaternion, from the ee_goal columns of the raw state."""
+    from prism.data import EE_GOAL_QUAT, with_target_rotation
+
+    rng = np.random.default_rng(0)
+    batch = {
+        "action": torch.tensor(rng.normal(size=(4, 8)), dtype=torch.float32),
+        "privileged": torch.tensor(rng.normal(size=(4, 42)), dtype=torch.float32),
+    }
+    out = with_target_rotation(batch)
+    assert EE_GOAL_QUAT == [20, 21, 22, 23]  # joints 8, ee 9, then ee_goal xyz (17–19)
+    torch.testing.assert_close(out["action"][:, 3:7], batch["privileged"][:, 20:24])
+    torch.testing.assert_close(out["action"][:, [0, 1, 2, 7]], batch["action"][:, [0, 1, 2, 7]])
+    with pytest.raises(ConfigError, match="rotation_action"):
+        PRISMConfig(rotation_action="absolute")  # type: ignore[arg-type]
