@@ -4,13 +4,15 @@ Reach demonstrations on random designs (Algorithm 1) → PRISM → π_R scored o
 from ``--eval-seed``, 10⁶ by default) of the human design and of 8 fixed random designs, beside π_P
 on the human design. Every stage resumes what is on disk (``--runs``).
 
-Without ``--ablation`` it trains the default configuration only (arm ``DEFAULT_ARM``). With it, every
+Without ``--ablation`` or ``--arms`` it trains row 0 (``paper``) and the project's default
+configuration (arm ``DEFAULT_ARM``: perturbed frames and the target rotation). With it, every
 arm of ``ARMS``: row 0 is the paper's PRISM, each other arm changes one thing (docs/results.md,
 "What makes π_R see"). ``--seeds 0 1`` adds training seeds.
 
-Time here (2 cores, measured 2026-12-16): ``quick`` ≈ 10 min for the default arm (collection
-1.4 min, training 3.5 min, evaluation ~5 min: failing episodes run their 200 steps); ``small`` ≈
-25 min (collection 7.5 min, training 6–9 min, evaluation ~8 min). ``--ablation`` multiplies the
+Time here (2 cores, measured 2026-12-16): ``quick`` ≈ 8 min an arm (collection 1.5 min, once;
+perturbation 0.7 min, training 3 min, evaluation ~4 min: failing episodes run their 200 steps), so
+≈ 17 min for the default two; ``small`` ≈ 25 min an arm (collection 7.5 min, training 6–9 min,
+evaluation ~8 min). ``--ablation`` multiplies the
 training and evaluation by the arms (``dagger-4`` adds ~8 min of rounds); ``--designs 0`` scores the
 human design only (~1 min an arm).
 
@@ -18,8 +20,8 @@ human design only (~1 min an arm).
     python examples/exp_onboard_reach.py --scale small --ablation --seeds 0 1
 
 Writes docs/results/onboard_reach.{md,json,png} (under ``--runs`` when given). Its last line is
-``onboard reach: human H random R privileged P`` for the first arm's first seed (the default arm
-without ``--arms``).
+``onboard reach: human H random R privileged P`` for the first seed of ``DEFAULT_ARM`` when it ran,
+else of the first arm.
 """
 
 from __future__ import annotations
@@ -95,7 +97,9 @@ ARMS: dict[str, dict[str, Any]] = {
         "rotation_action": "target",
     },
 }
-DEFAULT_ARM = "paper"
+#: What the project runs by default (``magic run --config quick``); without ``--arms`` the script
+#: trains it beside row 0.
+DEFAULT_ARM = "perturb-32-target"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -264,7 +268,7 @@ def main(args: Args) -> dict[str, Any]:
         folder = f"{args.scale}-{args.image_size}px"
     root = (args.runs or Path("runs/onboard_reach")) / folder
     results = (args.runs / "results") if args.runs else Path("docs/results")
-    arms = list(args.arms) or (list(ARMS) if args.ablation else [DEFAULT_ARM])
+    arms = list(args.arms) or (list(ARMS) if args.ablation else ["paper", DEFAULT_ARM])
     t0 = time.perf_counter()
     designs = [Morphology.human(), *random_designs(scale.designs)]
     rows, datasets = [], {}
@@ -324,9 +328,10 @@ def main(args: Args) -> dict[str, Any]:
         "rows": rows,
     }
     write(results, payload, args.name)
-    first = next(r for r in rows if r["arm"] == arms[0])
+    shown = DEFAULT_ARM if DEFAULT_ARM in arms else arms[0]
+    first = next(r for r in rows if r["arm"] == shown)
     failed = [s for s, ok in zip(first["human_seeds"], first["human_successes"]) if not ok]
-    if failed:  # the first failed held-out episode of the first arm, as pictures
+    if failed:  # the first failed held-out episode of the arm shown, as pictures
         episode_strip(
             Path(first["policy"]), failed[0], scale.image_size, results / f"{args.name}_episode.png"
         )

@@ -178,6 +178,10 @@ def _run_config(scale: Scale, out: Path, tasks: tuple[str, ...], **fields: Any) 
         batch_size=scale.batch_size,
         image_encoder=scale.encoder,  # type: ignore[arg-type]
         parallel=scale.workers,
+        # The experiments' published numbers are the paper's PRISM: they keep it until they are
+        # rerun with the target rotation and the perturbed frames (docs/results.md).
+        rotation_action=fields.pop("rotation_action", "delta"),
+        perturb_frames=fields.pop("perturb_frames", 0),
         **fields,
     )
 

@@ -33,22 +33,36 @@ class RunConfig:
     tasks: Annotated[tuple[str, ...], tyro.conf.arg(help="tasks to collect and train on")] = (
         "reach",
     )
-    episodes: Annotated[int, tyro.conf.arg(help="successful demonstrations per task")] = 120
+    episodes: Annotated[int, tyro.conf.arg(help="successful demonstrations per task")] = 1000
     morph: Annotated[str, tyro.conf.arg(help="designs of the collection: random (Alg. 1)")] = (
         "random"
     )
+    perturb_frames: Annotated[
+        int,
+        tyro.conf.arg(
+            help="expert-labelled states near each reach demonstration (magic perturb; beyond the "
+            "paper, docs/collection.md); 0 = none, as the paper"
+        ),
+    ] = 32
     image_size: Annotated[int, tyro.conf.arg(help="onboard image side [px] (paper: 150)")] = 64
     workers: Annotated[int, tyro.conf.arg(help="collection workers")] = 2
     backend: Annotated[Literal["process", "ray"], tyro.conf.arg(help="collection backend")] = (
         "process"
     )
     ray_address: Annotated[str | None, tyro.conf.arg(help="Ray cluster; default local")] = None
-    train_steps: Annotated[int, tyro.conf.arg(help="PRISM optimiser steps")] = 1500
+    train_steps: Annotated[int, tyro.conf.arg(help="PRISM optimiser steps")] = 4000
     batch_size: Annotated[int, tyro.conf.arg(help="PRISM batch size")] = 64
     image_encoder: Annotated[
         Literal["small", "wide", "keypoint"], tyro.conf.arg(help="encoder R")
     ] = "small"
     device: Annotated[str, tyro.conf.arg(help="training device: auto, cpu, cuda")] = "auto"
+    rotation_action: Annotated[
+        Literal["delta", "target"],
+        tyro.conf.arg(
+            help="what π's quaternion is: target (a world-frame orientation; beyond the paper, "
+            "docs/prism.md) or delta (the paper's per-step turn)"
+        ),
+    ] = "target"
     search_task: Annotated[
         Literal["reach", "manipulation", "all"], tyro.conf.arg(help="tasks of the objective")
     ] = "reach"
@@ -72,6 +86,8 @@ class RunConfig:
             raise ValueError(
                 f"tasks {list(self.tasks)} must be a non-empty subset of {list(TASKS)}"
             )
+        if self.perturb_frames < 0:
+            raise ValueError(f"perturb_frames must be >= 0, got {self.perturb_frames}")
 
 
 PRESETS: dict[str, RunConfig] = {
@@ -88,6 +104,8 @@ PRESETS: dict[str, RunConfig] = {
         train_steps=500_000,
         batch_size=256,
         image_encoder="wide",
+        perturb_frames=0,
+        rotation_action="delta",
         search_task="all",
         budget=1000,
         parallel=50,
@@ -175,7 +193,30 @@ def collect_stage(cfg: RunConfig, timer: _Timer) -> list[Path]:
             episodes=summary["episodes"],
             steps_per_s=round(summary["steps_per_s"]),
         )
+    if "reach" in cfg.tasks and cfg.perturb_frames:
+        folders.append(perturb_stage(cfg, cfg.out / "data" / "reach", timer))
     return folders
+
+
+def perturb_stage(cfg: RunConfig, data: Path, timer: _Timer) -> Path:
+    """Expert-labelled states near the reach demonstrations (``magic perturb``); resumes."""
+    from morphgym.dataset import shard_paths
+    from morphgym.perturb import PerturbConfig, perturb
+
+    out = data.parent / "reach-perturbed"
+    pcfg = PerturbConfig(
+        data=data, out=out, frames=cfg.perturb_frames, seed=cfg.seed, workers=cfg.workers
+    )
+    meta = out / "perturb.json"
+    if meta.exists():
+        done = json.loads(meta.read_text())
+        if done["config"] == pcfg.key() and done["shards"] == len(shard_paths(data)):
+            print(f"run: perturb reach: {done['frames']} frames already in {out}, skipping")
+            return out
+    t0 = time.perf_counter()
+    summary = perturb(pcfg)
+    timer("perturb/reach", time.perf_counter() - t0, frames=summary.get("frames"))
+    return out
 
 
 def train_stage(cfg: RunConfig, folders: list[Path], timer: _Timer) -> Path:
@@ -193,6 +234,7 @@ def train_stage(cfg: RunConfig, folders: list[Path], timer: _Timer) -> Path:
         seed=cfg.seed,
         device=cfg.device,
         model=ModelConfig(image_encoder=cfg.image_encoder),
+        rotation_action=cfg.rotation_action,
         resume=(run / "checkpoint.pt").exists(),
         checkpoint_every=250,
     )
@@ -248,6 +290,11 @@ def run(
         collect_stage(cfg, timer)
         if "collect" in stages
         else [cfg.out / "data" / t for t in cfg.tasks]
+        + (
+            [cfg.out / "data" / "reach-perturbed"]
+            if "reach" in cfg.tasks and cfg.perturb_frames
+            else []
+        )
     )
     policy = train_stage(cfg, folders, timer) if "train" in stages else cfg.out / "policy"
     search_dir = search_stage(cfg, policy, timer) if "search" in stages else cfg.out / "search"

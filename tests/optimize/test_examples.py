@@ -46,11 +46,14 @@ def test_onboard_reach_experiment_writes_its_results(tmp_path):
         r"onboard reach: human \d\.\d{3} random \d\.\d{3} privileged \d\.\d{3}", last
     )
     results = json.loads((tmp_path / "results" / "onboard_reach.json").read_text())
-    [row] = results["rows"]
-    assert row["arm"] == "paper" and results["eval_seed"] == 1000007
+    paper, row = results["rows"]  # row 0 and the default arm
+    assert paper["arm"] == "paper" and paper["config"] == {}
+    assert row["arm"] == "perturb-32-target" and results["eval_seed"] == 1000007
+    assert row["config"]["rotation_action"] == "target"
     assert row["human"]["episodes"] == 2 and row["random"]["episodes"] == 2  # 1 design × 2
     assert row["human"]["final_distance_mm"] > 0  # the diagnostics reach the table
-    assert "| paper | 0 |" in (tmp_path / "results" / "onboard_reach.md").read_text()
+    table = (tmp_path / "results" / "onboard_reach.md").read_text()
+    assert "| paper | 0 |" in table and "| perturb-32-target | 0 |" in table
     assert (tmp_path / "results" / "onboard_reach.png").stat().st_size > 1000
     assert (tmp_path / "results" / "onboard_reach_episode.png").stat().st_size > 1000
     again = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)

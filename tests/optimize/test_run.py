@@ -9,6 +9,7 @@ from optimize.run import PRESETS, RunConfig, _split_config, run
 TINY = {
     "tasks": ("reach",),
     "episodes": 2,
+    "perturb_frames": 2,
     "image_size": 24,
     "workers": 1,
     "train_steps": 3,
@@ -27,14 +28,17 @@ def test_pipeline_runs_and_resumes(tmp_path, capsys):
     """All stages produce their outputs; a second run skips each stage and says so."""
     cfg = RunConfig(out=tmp_path, **TINY)
     log = run(cfg)
-    assert {"collect/reach", "train", "search"} <= set(log)
+    assert {"collect/reach", "perturb/reach", "train", "search"} <= set(log)
+    assert log["perturb/reach"]["frames"] == 2 * 2
     assert (tmp_path / "policy" / "checkpoint.pt").exists()
+    trained = json.loads((tmp_path / "policy" / "config.json").read_text())
+    assert trained["rotation_action"] == "target"  # the quick preset's, beyond the paper
     best = json.loads((tmp_path / "search" / "best.json").read_text())
     assert best["complete"] == 2 and best["human"]["trial"] == 0
     capsys.readouterr()
     run(cfg)
     out = capsys.readouterr().out
-    assert out.count("skipping") == 3, out
+    assert out.count("skipping") == 4, out  # collect, perturb, train, search
     # the rerun kept the first run's stage times in run.json
     saved = json.loads((tmp_path / "run.json").read_text())
     assert saved["train"] == log["train"] and saved["search"] == log["search"]
@@ -46,6 +50,7 @@ def test_presets_and_config_files(tmp_path):
     assert _split_config([])[0] == PRESETS["quick"]
     paper, rest = _split_config(["--config", "paper", "--budget", "5"])
     assert paper.budget == 1000 and paper.parallel == 50 and paper.image_size == 150
+    assert paper.rotation_action == "delta" and PRESETS["quick"].rotation_action == "target"
     assert rest == ["--budget", "5"]
     path = tmp_path / "cfg.json"
     path.write_text(json.dumps({"budget": 7, "tasks": ["pick"]}))
