@@ -91,6 +91,12 @@ ARMS: dict[str, dict[str, Any]] = {
     "perturb-32-long": {"perturb": {"frames": 32, "joints": 0.2}, "steps": 12000},
     "target-rot": {"rotation_action": "target"},
     "perturb-32-target": {"perturb": {"frames": 32, "joints": 0.2}, "rotation_action": "target"},
+    # Three times the scale's steps (the perturbed frames double the data).
+    "perturb-32-target-3x": {
+        "perturb": {"frames": 32, "joints": 0.2},
+        "steps_factor": 3,
+        "rotation_action": "target",
+    },
     "perturb-32-long-target": {
         "perturb": {"frames": 32, "joints": 0.2},
         "steps": 12000,
@@ -140,7 +146,8 @@ class Args:
 def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
     """The PRISMConfig of ``arm`` at ``scale`` (the paper's PRISM plus the arm's fields)."""
     fields = {k: v for k, v in ARMS[arm].items() if k not in ("collect", "dagger", "perturb")}
-    base = PRISMConfig(out=out, steps=scale.steps, batch_size=scale.batch_size, seed=seed)
+    steps = scale.steps * fields.pop("steps_factor", 1)
+    base = PRISMConfig(out=out, steps=steps, batch_size=scale.batch_size, seed=seed)
     model = dataclasses.replace(base.model, **fields.pop("model", {}))
     augment = dataclasses.replace(base.augment, **fields.pop("augment", {}))
     return dataclasses.replace(
