@@ -437,8 +437,9 @@ def _markdown(
         "## Best designs against the human design",
         "",
         f"Success rate per task with its 95 % Wilson interval over {n} paired episodes (seeds "
-        f"{scfg.seed}–{scfg.seed + n - 1}, the same for every design); *search* is the trial's "
-        "value during the search.",
+        f"{HELD_OUT_SEED + scfg.seed}–{HELD_OUT_SEED + scfg.seed + n - 1}, the same for every "
+        f"design; the first {min(n, scfg.episodes)} are the search's own, so the best designs' "
+        "rates there are biased up); *search* is the trial's value during the search.",
         "",
         "| design | trial | " + " | ".join(tasks) + " | mean | search |",
         "|---|---|" + "---|" * len(tasks) + "---|---|",
