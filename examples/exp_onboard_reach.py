@@ -97,6 +97,11 @@ ARMS: dict[str, dict[str, Any]] = {
         "steps_factor": 3,
         "rotation_action": "target",
     },
+    # Beside the far frames, 32 within a few centimetres of the demonstration: the hold's corrections.
+    "perturb-32-near-target": {
+        "perturb": [{"frames": 32, "joints": 0.2}, {"frames": 32, "joints": 0.05}],
+        "rotation_action": "target",
+    },
     "perturb-32-long-target": {
         "perturb": {"frames": 32, "joints": 0.2},
         "steps": 12000,
@@ -175,13 +180,19 @@ def arm_data(arm: str, root: Path, scale: Scale, workers: int) -> tuple[Path, fl
     return cfg.out, sum(u["wall_s"] for u in units) / workers
 
 
-def perturbed_data(arm: str, data: Path, workers: int) -> tuple[Path, float]:
+def perturbed_data(arm: str, data: Path, workers: int) -> tuple[list[Path], float]:
     """The arm's expert-labelled states near the demonstrations of ``data`` (``perturb`` fields,
-    ``magic perturb``), made or resumed; the folder and its wall [s] shared among the workers."""
-    fields = ARMS[arm]["perturb"]
-    name = data.name + "".join(f"-perturb{k}{v}" for k, v in sorted(fields.items()))
-    summary = perturb(PerturbConfig(data=data, out=data.parent / name, workers=workers, **fields))
-    return data.parent / name, summary["wall_s"] / workers
+    ``magic perturb``; a list of them makes one folder each), made or resumed; the folders and their
+    wall [s] shared among the workers."""
+    spec = ARMS[arm]["perturb"]
+    folders, wall = [], 0.0
+    for fields in spec if isinstance(spec, list) else [spec]:
+        name = data.name + "".join(f"-perturb{k}{v}" for k, v in sorted(fields.items()))
+        out = data.parent / name
+        summary = perturb(PerturbConfig(data=data, out=out, workers=workers, **fields))
+        folders.append(out)
+        wall += summary["wall_s"] / workers
+    return folders, wall
 
 
 def dagger_rounds(arm: str, start: Path, data: Path, workers: int) -> tuple[Path, float]:
@@ -284,7 +295,7 @@ def main(args: Args) -> dict[str, Any]:
         sources = [data]
         if "perturb" in ARMS[arm]:
             extra, perturb_s = perturbed_data(arm, data, args.workers)
-            sources, collect_s = [data, extra], collect_s + perturb_s
+            sources, collect_s = [data, *extra], collect_s + perturb_s
         if tuple(sources) not in datasets:
             datasets[tuple(sources)] = PrismDataset(sources, cache_images=scale.episodes <= 2000)
         for seed in args.seeds:

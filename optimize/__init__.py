@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from optimize.dagger import DaggerConfig, DaggerError, dagger
+    from optimize.errors import OptimizeError
     from optimize.evaluate import (
         HELD_OUT_SEED,
         PAPER_EPISODES,
@@ -27,7 +28,7 @@ if TYPE_CHECKING:
         wilson_interval,
     )
     from optimize.report import ReportConfig, ReportError, write_report
-    from optimize.run import RunConfig, run
+    from optimize.run import RunConfig, RunError, run
     from optimize.search import SearchConfig, SearchError, search
 
 #: public name -> the submodule that defines it
@@ -48,7 +49,9 @@ _EXPORTS: dict[str, str] = {
     "DaggerError": "optimize.dagger",
     "dagger": "optimize.dagger",
     "RunConfig": "optimize.run",
+    "RunError": "optimize.run",
     "run": "optimize.run",
+    "OptimizeError": "optimize.errors",
 }
 
 __all__ = [
@@ -58,9 +61,11 @@ __all__ = [
     "DaggerError",
     "EvalResult",
     "EvaluationError",
+    "OptimizeError",
     "ReportConfig",
     "ReportError",
     "RunConfig",
+    "RunError",
     "SearchConfig",
     "SearchError",
     "dagger",

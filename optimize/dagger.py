@@ -24,11 +24,13 @@ import numpy as np
 import tyro
 from tqdm import tqdm
 
+from optimize.errors import OptimizeError
+
 ROLLOUT_SEED = 2_000_000
 """Rollout seeds start here: apart from collection (0 …) and evaluation (10⁶ …)."""
 
 
-class DaggerError(ValueError):
+class DaggerError(OptimizeError):
     """A bad DAgger setting."""
 
 

@@ -17,6 +17,7 @@ import numpy as np
 
 import morphgym
 from morphgym.morphology import MorphLike, Morphology
+from optimize.errors import OptimizeError
 
 Mode = Literal["onboard", "privileged", "expert"]
 Backend = Literal["process", "ray"]
@@ -29,7 +30,7 @@ PAPER_EPISODES = {"reach": 500, "pick": 200, "place": 200, "close": 200}
 HELD_OUT_SEED = 1_000_000
 
 
-class EvaluationError(ValueError):
+class EvaluationError(OptimizeError):
     """A bad evaluator argument."""
 
 

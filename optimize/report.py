@@ -35,6 +35,7 @@ from matplotlib.figure import Figure
 import morphgym
 from morphgym import BASE_LENGTHS, DELTA_RANGES, LINKS, Morphology
 from morphgym.constants import OVERVIEW_SIZE
+from optimize.errors import OptimizeError
 from optimize.evaluate import HELD_OUT_SEED, wilson_interval
 from optimize.pruning import cost_lines, total_env_steps, trial_costs
 from optimize.search import (
@@ -49,7 +50,7 @@ if TYPE_CHECKING:
     import mujoco
 
 
-class ReportError(ValueError):
+class ReportError(OptimizeError):
     """A study or an option the report cannot work from."""
 
 

@@ -21,8 +21,13 @@ from typing import Annotated, Any, Literal
 import tyro
 
 from morphgym import TASKS, MorphgymError
+from optimize.errors import OptimizeError
 
 Stage = Literal["collect", "train", "search", "report"]
+
+
+class RunError(OptimizeError):
+    """A bad ``magic run`` config (preset, file or field), or a stage that could not finish."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,11 +88,9 @@ class RunConfig:
     def __post_init__(self) -> None:
         unknown = [t for t in self.tasks if t not in TASKS]
         if unknown or not self.tasks:
-            raise ValueError(
-                f"tasks {list(self.tasks)} must be a non-empty subset of {list(TASKS)}"
-            )
+            raise RunError(f"tasks {list(self.tasks)} must be a non-empty subset of {list(TASKS)}")
         if self.perturb_frames < 0:
-            raise ValueError(f"perturb_frames must be >= 0, got {self.perturb_frames}")
+            raise RunError(f"perturb_frames must be >= 0, got {self.perturb_frames}")
 
 
 PRESETS: dict[str, RunConfig] = {
@@ -131,11 +134,11 @@ def _split_config(argv: list[str]) -> tuple[RunConfig, list[str]]:
         return PRESETS[name], rest
     path = Path(name)
     if not path.is_file():
-        raise SystemExit(f"magic run: --config {name!r} is not one of {sorted(PRESETS)} nor a file")
+        raise RunError(f"--config {name!r} is not one of {sorted(PRESETS)} nor a file")
     fields = json.loads(path.read_text())
     known = {f.name for f in dataclasses.fields(RunConfig)}
     if set(fields) - known:
-        raise SystemExit(f"magic run: unknown fields {sorted(set(fields) - known)} in {path}")
+        raise RunError(f"unknown fields {sorted(set(fields) - known)} in {path}")
     for key in ("out",):
         if key in fields:
             fields[key] = Path(fields[key])
@@ -186,7 +189,7 @@ def collect_stage(cfg: RunConfig, timer: _Timer) -> list[Path]:
             )
         )
         if summary["episodes"] < cfg.episodes:
-            raise SystemExit(f"run: collect {task} ended with {summary['episodes']} episodes")
+            raise RunError(f"collect {task} ended with {summary['episodes']} episodes")
         timer(
             f"collect/{task}",
             time.perf_counter() - t0,
@@ -321,15 +324,18 @@ def report_stage(cfg: RunConfig, search_dir: Path, timer: _Timer) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    base, rest = _split_config(list(sys.argv[1:] if argv is None else argv))
-    cfg = tyro.cli(RunConfig, args=rest, default=base, prog="magic run")
-    # After parsing, so that --help stays fast; every run imports both in its stages anyway.
-    from optimize.search import SearchError
+    try:
+        base, rest = _split_config(list(sys.argv[1:] if argv is None else argv))
+        cfg = tyro.cli(RunConfig, args=rest, default=base, prog="magic run")
+    except RunError as exc:
+        print(f"magic run: error: {exc}", file=sys.stderr)
+        return 2
+    # After parsing, so that --help stays fast; every run imports it in its stages anyway.
     from prism import PrismError
 
     try:
         run(cfg)
-    except (MorphgymError, PrismError, SearchError) as exc:
+    except (MorphgymError, PrismError, OptimizeError) as exc:
         # One line and status 2, as magic train and magic optimize print their errors.
         print(f"magic run: error: {exc}", file=sys.stderr)
         return 2

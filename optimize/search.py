@@ -31,6 +31,7 @@ import tyro
 from tqdm import tqdm
 
 from morphgym import DELTA_RANGES, LINKS, Morphology
+from optimize.errors import OptimizeError
 from optimize.evaluate import HELD_OUT_SEED, EvalResult, evaluate
 from optimize.pruning import (
     Evaluator,
@@ -53,7 +54,7 @@ TASK_GROUPS: dict[str, tuple[str, ...]] = {
 Objective = Callable[[Morphology], float]
 
 
-class SearchError(ValueError):
+class SearchError(OptimizeError):
     """A policy, storage or study the search cannot work from."""
 
 

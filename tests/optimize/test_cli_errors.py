@@ -1,5 +1,7 @@
 """What a user of the magic command trips over: bad inputs and failed studies end in one line."""
 
+import pytest
+
 from optimize.run import main as run_main
 from optimize.search import main as optimize_main
 
@@ -47,3 +49,21 @@ def test_run_prints_a_stage_error_as_one_line(tmp_path, capsys):
         "magic run: error: --morph 'bogus' is not 'random', 'human' or JSON "
         "(a list of 7 deltas or a dict)"
     )
+
+
+def test_run_prints_a_config_error_as_one_line(tmp_path, capsys):
+    """A bad --config is a RunError (an OptimizeError) that magic run prints as one line with
+    status 2; a bad field is tyro's parse error, also status 2; the library raises, never exits."""
+    from optimize.errors import OptimizeError
+    from optimize.run import RunConfig, RunError
+
+    assert run_main(["--config", str(tmp_path / "nope.json")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("magic run: error: --config ") and "nope.json" in err
+    with pytest.raises(SystemExit) as parsed:  # a bad field: tyro's parse error, status 2
+        run_main(["--out", str(tmp_path), "--perturb-frames", "-1"])
+    assert parsed.value.code == 2
+    assert "perturb_frames must be >= 0, got -1" in capsys.readouterr().err
+    with pytest.raises(OptimizeError, match="non-empty subset"):
+        RunConfig(tasks=())
+    assert issubclass(RunError, OptimizeError)

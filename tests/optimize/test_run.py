@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from optimize.run import PRESETS, RunConfig, _split_config, run
+from optimize.run import PRESETS, RunConfig, RunError, _split_config, run
 
 TINY = {
     "tasks": ("reach",),
@@ -57,7 +57,7 @@ def test_presets_and_config_files(tmp_path):
     cfg, _ = _split_config([f"--config={path}"])
     assert cfg.budget == 7 and cfg.tasks == ("pick",)
     path.write_text(json.dumps({"budgett": 7}))
-    with pytest.raises(SystemExit, match="unknown fields"):
+    with pytest.raises(RunError, match="unknown fields"):
         _split_config(["--config", str(path)])
     with pytest.raises(ValueError, match="non-empty subset"):
         RunConfig(tasks=("fly",))

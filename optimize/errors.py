@@ -1,0 +1,8 @@
+"""The base of every error the optimize package raises on bad input: ``except OptimizeError``."""
+
+from __future__ import annotations
+
+
+class OptimizeError(ValueError):
+    """A bad argument, config or run folder given to optimize (evaluation, search, report, DAgger,
+    ``magic run``). A ``ValueError``, as each of its subclasses was before it existed."""
