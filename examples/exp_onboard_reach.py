@@ -5,23 +5,24 @@ from ``--eval-seed``, 10⁶ by default) of the human design and of 8 fixed rando
 on the human design. Every stage resumes what is on disk (``--runs``).
 
 Without ``--ablation`` or ``--arms`` it trains row 0 (``paper``) and the project's default
-configuration (arm ``DEFAULT_ARM``: perturbed frames and the target rotation). With it, every
+configuration (the scale's ``default_arm``: perturbed frames and the target rotation, with three
+times the steps at ``small``). With it, every
 arm of ``ARMS``: row 0 is the paper's PRISM, each other arm changes one thing (docs/results.md,
 "What makes π_R see"). ``--seeds 0 1`` adds training seeds.
 
 Time here (2 cores, measured 2026-12-16): ``quick`` ≈ 8 min an arm (collection 1.5 min, once;
 perturbation 0.7 min, training 3 min, evaluation ~4 min: failing episodes run their 200 steps), so
-≈ 17 min for the default two; ``small`` ≈ 25 min an arm (collection 7.5 min, training 6–9 min,
-evaluation ~8 min). ``--ablation`` multiplies the
-training and evaluation by the arms (``dagger-4`` adds ~8 min of rounds); ``--designs 0`` scores the
-human design only (~1 min an arm).
+≈ 17 min for the default two; ``small`` ≈ 50 min for the default two (collection 6 min,
+perturbation 2.7 min, training 6 min for row 0 and 16 min for the default arm's 30 000 steps,
+evaluation ~6–10 min an arm). ``--ablation`` multiplies the training and evaluation by the arms
+(``dagger-4`` adds ~8 min of rounds); ``--designs 0`` scores the human design only (~1 min an arm).
 
     python examples/exp_onboard_reach.py --scale quick
     python examples/exp_onboard_reach.py --scale small --ablation --seeds 0 1
 
 Writes docs/results/onboard_reach.{md,json,png} (under ``--runs`` when given). Its last line is
-``onboard reach: human H random R privileged P`` for the first seed of ``DEFAULT_ARM`` when it ran,
-else of the first arm.
+``onboard reach: human H random R privileged P`` for the first seed of the scale's ``default_arm``
+when it ran, else of the first arm.
 """
 
 from __future__ import annotations
@@ -59,6 +60,8 @@ class Scale:
     image_size: int
     eval_episodes: int  # per design
     designs: int  # random designs beside the human one
+    #: The arm that is the project's default configuration at this scale (measured best).
+    default_arm: str = "perturb-32-target"
 
 
 SCALES = {
@@ -67,7 +70,13 @@ SCALES = {
         episodes=1000, steps=4000, batch_size=64, image_size=64, eval_episodes=64, designs=8
     ),
     "small": Scale(
-        episodes=5000, steps=10000, batch_size=64, image_size=64, eval_episodes=64, designs=8
+        episodes=5000,
+        steps=10000,
+        batch_size=64,
+        image_size=64,
+        eval_episodes=64,
+        designs=8,
+        default_arm="perturb-32-target-3x",  # 30 000 steps: 0.64 against 0.50 at 10 000
     ),
 }
 
@@ -109,7 +118,7 @@ ARMS: dict[str, dict[str, Any]] = {
     },
 }
 #: What the project runs by default (``magic run --config quick``); without ``--arms`` the script
-#: trains it beside row 0.
+#: trains the scale's ``default_arm`` (this one, or with 3× the steps at ``small``) beside row 0.
 DEFAULT_ARM = "perturb-32-target"
 
 
@@ -120,8 +129,8 @@ class Args:
     scale: Annotated[
         Literal["tiny", "quick", "small"],
         tyro.conf.arg(
-            help="tiny (the tests, ~1 min), quick (~10 min) or small (~25 min) for one arm on a "
-            "2-core CPU; the module docstring has the parts"
+            help="tiny (the tests, ~2 min), quick (~17 min) or small (~50 min) for the default "
+            "two arms on a 2-core CPU, ~8 / ~25 min an arm; the module docstring has the parts"
         ),
     ] = "quick"
     ablation: Annotated[bool, tyro.conf.arg(help="train and score every arm of ARMS")] = False
@@ -286,7 +295,7 @@ def main(args: Args) -> dict[str, Any]:
         folder = f"{args.scale}-{args.image_size}px"
     root = (args.runs or Path("runs/onboard_reach")) / folder
     results = (args.runs / "results") if args.runs else Path("docs/results")
-    arms = list(args.arms) or (list(ARMS) if args.ablation else ["paper", DEFAULT_ARM])
+    arms = list(args.arms) or (list(ARMS) if args.ablation else ["paper", scale.default_arm])
     t0 = time.perf_counter()
     designs = [Morphology.human(), *random_designs(scale.designs)]
     rows, datasets = [], {}
@@ -346,7 +355,7 @@ def main(args: Args) -> dict[str, Any]:
         "rows": rows,
     }
     write(results, payload, args.name)
-    shown = DEFAULT_ARM if DEFAULT_ARM in arms else arms[0]
+    shown = scale.default_arm if scale.default_arm in arms else arms[0]
     first = next(r for r in rows if r["arm"] == shown)
     failed = [s for s, ok in zip(first["human_seeds"], first["human_successes"]) if not ok]
     if failed:  # the first failed held-out episode of the arm shown, as pictures
