@@ -75,7 +75,7 @@ class MorphEnv(gym.Env):
     With ``rotation_action="target"`` the quaternion is instead the ee's target orientation in the
     world frame: each step the controller turns the commanded orientation towards it by at most the
     task expert's turn per step (``Expert.rotation_speed``, 0.15 rad; 0.08 for place), so an expert's
-    waypoint orientation, given as the action, moves the arm exactly as its delta does
+    waypoint orientation, given as the action, moves the arm as its delta does (to rounding)
     (:meth:`delta_action`). Beyond the paper, whose policy outputs a displacement (docs/robot.md).
     Finite values outside the bounds are clipped; NaN/inf or a wrong shape raise ``ActionError``.
     mink IK turns the target into joint position targets (see :mod:`morphgym.controller`).
