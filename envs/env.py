@@ -310,7 +310,10 @@ class MorphEnv(gym.Env):
         (the one the next step displaces) towards it, at most :attr:`target_turn`. A zero
         quaternion keeps the orientation. ``step`` applies this in the target mode; DAgger uses it
         to run a target-mode policy in a delta-mode env."""
-        a = self._check_action(action)
+        return self._turn_towards(self._check_action(action))
+
+    def _turn_towards(self, a: np.ndarray) -> np.ndarray:
+        """:meth:`delta_action` of an action already checked and clipped."""
         target = a[3:7]
         norm = float(np.linalg.norm(target))
         if norm < 1e-8:
@@ -324,7 +327,7 @@ class MorphEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         a = self._check_action(action)
         if self.rotation_action == "target":
-            a = self.delta_action(a).astype(np.float64)
+            a = self._turn_towards(a).astype(np.float64)
         quat = a[3:7]
         norm = float(np.linalg.norm(quat))
         quat = np.array([1.0, 0.0, 0.0, 0.0]) if norm < 1e-8 else quat / norm

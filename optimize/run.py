@@ -196,9 +196,18 @@ def collect_stage(cfg: RunConfig, timer: _Timer) -> list[Path]:
             episodes=summary["episodes"],
             steps_per_s=round(summary["steps_per_s"]),
         )
-    if "reach" in cfg.tasks and cfg.perturb_frames:
+    if perturbed_folder(cfg) is not None:
         folders.append(perturb_stage(cfg, cfg.out / "data" / "reach", timer))
     return folders
+
+
+def perturbed_folder(cfg: RunConfig) -> Path | None:
+    """Where the perturbed reach frames go, or None when the run makes none."""
+    return (
+        cfg.out / "data" / "reach-perturbed"
+        if "reach" in cfg.tasks and cfg.perturb_frames
+        else None
+    )
 
 
 def perturb_stage(cfg: RunConfig, data: Path, timer: _Timer) -> Path:
@@ -206,7 +215,8 @@ def perturb_stage(cfg: RunConfig, data: Path, timer: _Timer) -> Path:
     from morphgym.dataset import shard_paths
     from morphgym.perturb import PerturbConfig, perturb
 
-    out = data.parent / "reach-perturbed"
+    out = perturbed_folder(cfg)
+    assert out is not None  # called only when the run makes perturbed frames
     pcfg = PerturbConfig(
         data=data, out=out, frames=cfg.perturb_frames, seed=cfg.seed, workers=cfg.workers
     )
@@ -293,11 +303,7 @@ def run(
         collect_stage(cfg, timer)
         if "collect" in stages
         else [cfg.out / "data" / t for t in cfg.tasks]
-        + (
-            [cfg.out / "data" / "reach-perturbed"]
-            if "reach" in cfg.tasks and cfg.perturb_frames
-            else []
-        )
+        + [f for f in [perturbed_folder(cfg)] if f is not None]
     )
     policy = train_stage(cfg, folders, timer) if "train" in stages else cfg.out / "policy"
     search_dir = search_stage(cfg, policy, timer) if "search" in stages else cfg.out / "search"
