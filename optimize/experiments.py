@@ -57,7 +57,8 @@ class Scale:
 
     @property
     def root(self) -> Path:
-        return RUNS / self.name
+        # The paper's PRISM trains other policies: they never share run folders with the default.
+        return RUNS / (self.name if PRISM == "project" else f"{self.name}-{PRISM}-prism")
 
 
 SCALES: dict[str, Scale] = {
@@ -89,7 +90,7 @@ SCALES: dict[str, Scale] = {
         encoder="small",
         workers=2,
         base_episodes=5000,
-        base_steps=10000,
+        base_steps=30000,  # 3x the 10 000 of the published A–D: 0.64 against 0.50 (results.md)
         batch_size=64,
         budget=20,
         search_episodes=24,
@@ -128,11 +129,19 @@ SCALES: dict[str, Scale] = {
 
 RUNS = Path("runs/experiments")  # run folders: <RUNS>/<scale>/...
 RESULTS = Path("docs/results")  # tables and figures
+#: PRISM's configuration in every run of the experiments (``--prism``): ``project`` is what made π_R
+#: work (the target rotation, 32 perturbed frames per reach demonstration; beyond the paper,
+#: docs/results.md "The rotation as a target orientation"), ``paper`` the paper's PRISM (row 0).
+PRISM_CONFIGS: dict[str, dict[str, Any]] = {
+    "project": {"rotation_action": "target", "perturb_frames": 32},
+    "paper": {"rotation_action": "delta", "perturb_frames": 0},
+}
+PRISM = "project"
 
 
 def parse_args(doc: str | None) -> Scale:
-    """The experiment scripts' command line: ``--scale``, ``--runs``, ``--results``."""
-    global RUNS, RESULTS
+    """The experiment scripts' command line: ``--scale``, ``--prism``, ``--runs``, ``--results``."""
+    global RUNS, RESULTS, PRISM
     parser = argparse.ArgumentParser(
         description=(doc or "").split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter
     )
@@ -141,8 +150,15 @@ def parse_args(doc: str | None) -> Scale:
     parser.add_argument(
         "--results", type=Path, default=RESULTS, help=f"tables and figures (default: {RESULTS})"
     )
+    parser.add_argument(
+        "--prism",
+        default=PRISM,
+        choices=sorted(PRISM_CONFIGS),
+        help="project (default: target rotation, perturbed reach frames) or paper (the paper's "
+        "PRISM; its runs go to <scale>-paper-prism/)",
+    )
     args = parser.parse_args()
-    RUNS, RESULTS = args.runs, args.results
+    RUNS, RESULTS, PRISM = args.runs, args.results, args.prism
     return SCALES[args.scale]
 
 
@@ -178,11 +194,7 @@ def _run_config(scale: Scale, out: Path, tasks: tuple[str, ...], **fields: Any) 
         batch_size=scale.batch_size,
         image_encoder=scale.encoder,  # type: ignore[arg-type]
         parallel=scale.workers,
-        # The experiments' published numbers are the paper's PRISM: they keep it until they are
-        # rerun with the target rotation and the perturbed frames (docs/results.md).
-        rotation_action=fields.pop("rotation_action", "delta"),
-        perturb_frames=fields.pop("perturb_frames", 0),
-        **fields,
+        **(PRISM_CONFIGS[PRISM] | fields),
     )
 
 

@@ -1,7 +1,9 @@
 """``magic run``: the whole pipeline — collection → PRISM training → morphology search → report.
 
-``--config quick`` (the default) runs on a 2-core CPU in minutes; ``--config paper`` is the paper's scale
-(for a GPU and a Ray cluster); ``--config FILE`` reads a JSON file of fields. Any field can be
+``--config quick`` (the default) runs on a 2-core CPU in minutes, ``--config small`` in about an hour;
+``--config paper`` is the paper's scale (for a GPU and a Ray cluster), ``paper-faithful`` the same with
+the paper's PRISM (``--rotation-action delta --perturb-frames 0`` does that for any preset);
+``--config FILE`` reads a JSON file of fields. Any field can be
 overridden on the command line (``magic run --config quick --budget 30``). Every stage skips the work
 already in the run folder and says so, so rerunning after a kill resumes.
 
@@ -93,28 +95,44 @@ class RunConfig:
             raise RunError(f"perturb_frames must be >= 0, got {self.perturb_frames}")
 
 
+#: The paper's scale: 500k trajectories over the four sub-tasks, 150² images, 1000 designs, 50 at
+#: once, 500 reach / 200 manipulation episodes per design (here one number per design and task).
+_PAPER_SCALE = RunConfig(
+    out=Path("runs/paper"),
+    tasks=TASKS,
+    episodes=125_000,
+    image_size=150,
+    workers=50,
+    backend="ray",
+    train_steps=500_000,
+    batch_size=256,
+    image_encoder="wide",
+    search_task="all",
+    budget=1000,
+    parallel=50,
+    search_episodes=200,
+    top_k=10,
+    top_k_episodes=500,
+)
+
+#: quick (the default), small and paper train PRISM as this project does (the target rotation and
+#: the perturbed reach frames, beyond the paper: docs/results.md); paper-faithful is the paper's
+#: scale with the paper's PRISM (row 0 of the results' tables).
 PRESETS: dict[str, RunConfig] = {
     "quick": RunConfig(),
-    # The paper: 500k trajectories over the four sub-tasks, 150² images, 1000 designs, 50 at once,
-    # 500 reach / 200 manipulation episodes per design (here one number per design and task).
-    "paper": RunConfig(
-        out=Path("runs/paper"),
-        tasks=TASKS,
-        episodes=125_000,
-        image_size=150,
-        workers=50,
-        backend="ray",
-        train_steps=500_000,
-        batch_size=256,
-        image_encoder="wide",
-        perturb_frames=0,
-        rotation_action="delta",
-        search_task="all",
-        budget=1000,
-        parallel=50,
-        search_episodes=200,
-        top_k=10,
-        top_k_episodes=500,
+    # about an hour here: the scale at which π_R met its reach targets (docs/results.md)
+    "small": RunConfig(
+        out=Path("runs/small"),
+        episodes=5000,
+        train_steps=30_000,
+        budget=20,
+        search_episodes=24,
+        top_k=3,
+        top_k_episodes=64,
+    ),
+    "paper": _PAPER_SCALE,
+    "paper-faithful": dataclasses.replace(
+        _PAPER_SCALE, out=Path("runs/paper-faithful"), perturb_frames=0, rotation_action="delta"
     ),
 }
 
@@ -233,13 +251,10 @@ def perturb_stage(cfg: RunConfig, data: Path, timer: _Timer) -> Path:
 
 
 def train_stage(cfg: RunConfig, folders: list[Path], timer: _Timer) -> Path:
-    from prism import ModelConfig, PRISMConfig, Trainer, load_policy
+    from prism import ConfigError, ModelConfig, PRISMConfig, Trainer, load_policy
+    from prism.trainer import resumed_config
 
     run = cfg.out / "policy"
-    if (run / "checkpoint.pt").exists() and load_policy(run).step >= cfg.train_steps:
-        print(f"run: train: {run} already trained {cfg.train_steps} steps, skipping")
-        return run
-    t0 = time.perf_counter()
     prism_cfg = PRISMConfig(
         out=run,
         steps=cfg.train_steps,
@@ -251,6 +266,16 @@ def train_stage(cfg: RunConfig, folders: list[Path], timer: _Timer) -> Path:
         resume=(run / "checkpoint.pt").exists(),
         checkpoint_every=250,
     )
+    if (run / "checkpoint.pt").exists():
+        saved = load_policy(run)
+        try:  # a policy of another configuration is an error, never silently reused
+            resumed_config(saved.config, prism_cfg)
+        except ConfigError as e:
+            raise RunError(f"{e}; delete {str(run)!r} or give another --out") from None
+        if saved.step >= cfg.train_steps:
+            print(f"run: train: {run} already trained {cfg.train_steps} steps, skipping")
+            return run
+    t0 = time.perf_counter()
     Trainer(prism_cfg).fit([str(f) for f in folders])  # type: ignore[arg-type]
     wall = time.perf_counter() - t0
     timer("train", wall, samples_per_s=round(cfg.train_steps * cfg.batch_size / wall))

@@ -59,3 +59,34 @@ def test_onboard_reach_experiment_writes_its_results(tmp_path):
     again = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and "training" not in again.stdout  # resumed: nothing retrained
     assert again.stdout.strip().splitlines()[-1] == last
+
+
+def test_onboard_manipulation_experiment_writes_its_results(tmp_path):
+    """`exp_onboard_manip.py --scale tiny`: four tasks collected once, one network, π_R and π_P per
+    task on the human design, md/json/png and the last line; a rerun resumes from disk."""
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    command = [sys.executable, str(EXAMPLES / "exp_onboard_manip.py"), "--scale", "tiny"]
+    command += ["--runs", str(tmp_path), "--arms", "perturb-32-target"]
+    first = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stderr[-3000:]
+    last = first.stdout.strip().splitlines()[-1]
+    assert re.fullmatch(
+        r"onboard manipulation: pick \d\.\d{3} place \d\.\d{3} close \d\.\d{3} mean \d\.\d{3}", last
+    )
+    results = json.loads((tmp_path / "results" / "onboard_manip.json").read_text())
+    (row,) = results["rows"]
+    assert row["arm"] == "perturb-32-target" and row["config"]["rotation_action"] == "target"
+    for task in ("reach", "pick", "place", "close"):
+        assert row[task]["episodes"] == 2 and row[f"{task} π_P"]["episodes"] == 2
+        assert (tmp_path / "tiny" / "data" / task / "summary.json").exists()
+    assert (tmp_path / "tiny" / "data" / "reach-perturbed").is_dir()
+    assert "object_lift" in row["pick"]["final"]  # the task's own terms say why episodes failed
+    assert row["manipulation"]["episodes"] == 6  # pick, place and close pooled
+    wins = sum(row[t]["wins"] for t in ("pick", "place", "close"))
+    assert row["manipulation"]["success"] == wins / 6
+    table = (tmp_path / "results" / "onboard_manip.md").read_text()
+    assert "| perturb-32-target | 0 | 20 |" in table
+    assert (tmp_path / "results" / "onboard_manip.png").stat().st_size > 1000
+    again = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0 and "training" not in again.stdout  # resumed: nothing retrained
+    assert again.stdout.strip().splitlines()[-1] == last

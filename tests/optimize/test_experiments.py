@@ -46,6 +46,24 @@ def test_every_scale_is_consistent():
     assert (paper.image_size, paper.budget, paper.search_episodes) == (150, 1000, 500)
 
 
+def test_the_papers_prism_is_one_flag_away(monkeypatch, tmp_path):
+    """``--prism paper`` trains the paper's PRISM in run folders of its own; the default trains the
+    project's (target rotation, perturbed reach frames)."""
+    for name in ("PRISM", "RUNS", "RESULTS"):  # parse_args sets them; restored after the test
+        monkeypatch.setattr(X, name, getattr(X, name))
+    tiny = X.SCALES["tiny"]
+    monkeypatch.setattr(sys, "argv", ["exp", "--scale", "tiny", "--runs", str(tmp_path)])
+    assert X.parse_args(None) == tiny and X.PRISM == "project"
+    cfg = X._run_config(tiny, tmp_path / "base", ("reach",))
+    assert (cfg.rotation_action, cfg.perturb_frames) == ("target", 32)
+    assert tiny.root == tmp_path / "tiny"
+    monkeypatch.setattr(sys, "argv", ["exp", "--scale", "tiny", "--prism", "paper"])
+    X.parse_args(None)
+    cfg = X._run_config(tiny, tmp_path / "base", ("reach",), train_steps=7)
+    assert (cfg.rotation_action, cfg.perturb_frames, cfg.train_steps) == ("delta", 0, 7)
+    assert tiny.root.name == "tiny-paper-prism"
+
+
 @pytest.mark.slow
 def test_experiment_scripts_write_their_results(tmp_path, monkeypatch):
     """Each example script at the tiny scale writes its table, numbers and figure, and a second

@@ -1,5 +1,6 @@
 """magic run: the stages chained, and a rerun that skips finished work."""
 
+import dataclasses
 import json
 
 import pytest
@@ -43,14 +44,25 @@ def test_pipeline_runs_and_resumes(tmp_path, capsys):
     saved = json.loads((tmp_path / "run.json").read_text())
     assert saved["train"] == log["train"] and saved["search"] == log["search"]
     assert saved["total_wall_s"] >= log["train"]["wall_s"] + log["search"]["wall_s"] - 0.1
+    # a finished policy of another configuration is an error that names the field, not reused
+    with pytest.raises(RunError, match=r"rotation_action: saved 'target', given 'delta'.*delete"):
+        run(RunConfig(out=tmp_path, **(TINY | {"rotation_action": "delta"})))
 
 
 def test_presets_and_config_files(tmp_path):
-    """quick is the default; paper is the paper's scale; a JSON file overrides fields."""
+    """quick is the default; paper is the paper's scale, paper-faithful that with the paper's PRISM;
+    a JSON file overrides fields."""
     assert _split_config([])[0] == PRESETS["quick"]
     paper, rest = _split_config(["--config", "paper", "--budget", "5"])
     assert paper.budget == 1000 and paper.parallel == 50 and paper.image_size == 150
-    assert paper.rotation_action == "delta" and PRESETS["quick"].rotation_action == "target"
+    for name in ("quick", "small", "paper"):  # the project's PRISM, beyond the paper
+        assert PRESETS[name].rotation_action == "target" and PRESETS[name].perturb_frames == 32
+    faithful, _ = _split_config(["--config", "paper-faithful"])  # the paper's PRISM, its scale
+    assert (faithful.rotation_action, faithful.perturb_frames) == ("delta", 0)
+    assert (
+        dataclasses.replace(faithful, out=paper.out, rotation_action="target", perturb_frames=32)
+        == paper
+    )
     assert rest == ["--budget", "5"]
     path = tmp_path / "cfg.json"
     path.write_text(json.dumps({"budget": 7, "tasks": ["pick"]}))

@@ -1,0 +1,295 @@
+"""π_R on the manipulation tasks: pick, place and close from the robot's own camera.
+
+Experiment D's policy, at experiment D's scale: one PRISM network trained on the demonstrations of all
+four tasks across random designs (Algorithm 1), then π_R and π_P scored on held-out episodes (seeds
+from ``--eval-seed``, 10⁶ by default) of the human design, per task. Every stage resumes what is on
+disk (``--runs``); the data are collected once and shared by the arms.
+
+Row 0 (``paper``) is the paper's PRISM. The other arms carry the levers that made π_R work on reach
+(docs/results.md, "The rotation as a target orientation"): the target rotation, the perturbed reach
+frames (reach only: a perturbed held cube would float) and more optimiser steps. ``--seeds 0 1`` adds
+training seeds.
+
+Time here (2 cores, measured 2026-12-17): ``small`` collects 4 × 300 demonstrations in ~4 min (once),
+perturbs the reach ones in ~0.5 min, trains 6000 steps in ~5 min an arm (``target-3x``: ~15 min) and
+evaluates 4 tasks × 2 branches × 64 episodes in ~6 min an arm; ≈ 25 min for the default two arms.
+``tiny`` (the tests) takes about two minutes.
+
+    python examples/exp_onboard_manip.py --scale small
+    python examples/exp_onboard_manip.py --scale small --arms paper target-rot target-3x --seeds 0 1
+
+Writes docs/results/onboard_manip.{md,json,png} (under ``--runs`` when given). Its last line is
+``onboard manipulation: pick P place L close C mean M`` (π_R, human design) for the first seed of
+``DEFAULT_ARM`` when it ran, else of the first arm.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import tyro
+from matplotlib.figure import Figure
+
+from morphgym import TASKS, Morphology
+from optimize import experiments as X
+from optimize.evaluate import HELD_OUT_SEED, evaluate, wilson_interval
+from optimize.run import RunConfig, _Timer, collect_stage
+from prism import PRISMConfig, Trainer, load_policy
+from prism.trainer import resumed_config
+
+NAME = "onboard_manip"
+MANIPULATION = TASKS[1:]
+
+
+@dataclasses.dataclass(frozen=True)
+class Scale:
+    """Data, training and evaluation sizes of one scale (``small`` is experiment D's)."""
+
+    episodes: int  # demonstrations per task on random designs
+    steps: int
+    batch_size: int
+    image_size: int
+    eval_episodes: int  # per task, human design
+
+
+SCALES = {
+    "tiny": Scale(episodes=3, steps=20, batch_size=16, image_size=32, eval_episodes=2),
+    "small": Scale(
+        episodes=X.SCALES["small"].multitask_episodes,
+        steps=X.SCALES["small"].multitask_steps,
+        batch_size=X.SCALES["small"].batch_size,
+        image_size=X.SCALES["small"].image_size,
+        eval_episodes=X.SCALES["small"].eval_episodes,
+    ),
+}
+
+#: The arms: row 0 is the paper's PRISM; ``rotation_action`` and ``steps_factor`` change the
+#: training, ``perturb_frames`` adds perturbed reach frames (``magic run --perturb-frames``).
+ARMS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "target-rot": {"rotation_action": "target"},
+    "perturb-32-target": {"rotation_action": "target", "perturb_frames": 32},
+    "target-3x": {"rotation_action": "target", "steps_factor": 3},
+    "perturb-32-target-3x": {"rotation_action": "target", "perturb_frames": 32, "steps_factor": 3},
+}
+#: The configuration the project runs (magic run's quick preset on these four tasks).
+DEFAULT_ARM = "perturb-32-target"
+
+
+@dataclasses.dataclass(frozen=True)
+class Args:
+    """π_R on pick, place and close: collect, train and evaluate at experiment D's scale."""
+
+    scale: Annotated[
+        Literal["tiny", "small"],
+        tyro.conf.arg(help="tiny (the tests, ~2 min) or small (experiment D's, ~25 min)"),
+    ] = "small"
+    arms: Annotated[tuple[str, ...], tyro.conf.arg(help=f"arms to run, of {list(ARMS)}")] = (
+        "paper",
+        DEFAULT_ARM,
+    )
+    seeds: Annotated[tuple[int, ...], tyro.conf.arg(help="training seeds")] = (0,)
+    eval_seed: Annotated[int, tyro.conf.arg(help="first held-out episode seed")] = HELD_OUT_SEED
+    runs: Annotated[Path | None, tyro.conf.arg(help="run folder (default runs/onboard_manip)")] = (
+        None
+    )
+    workers: Annotated[int, tyro.conf.arg(help="collection and evaluation processes")] = 2
+    name: Annotated[str, tyro.conf.arg(help="file stem of the results")] = NAME
+
+    def __post_init__(self) -> None:
+        unknown = [a for a in self.arms if a not in ARMS]
+        if unknown or not self.arms:
+            raise ValueError(f"exp_onboard_manip: unknown arms {unknown}; valid: {list(ARMS)}")
+
+
+def data_folders(arm: str, root: Path, scale: Scale, workers: int) -> tuple[list[Path], float]:
+    """The four tasks' demonstrations (plus the arm's perturbed reach frames), collected or
+    resumed in ``root/data``; and their wall [s] as the stages recorded it."""
+    cfg = RunConfig(
+        out=root,
+        tasks=TASKS,
+        episodes=scale.episodes,
+        image_size=scale.image_size,
+        workers=workers,
+        perturb_frames=ARMS[arm].get("perturb_frames", 0),
+    )
+    log: dict[str, Any] = {}
+    folders = collect_stage(cfg, _Timer(log))
+    walls = root / "data" / "walls.json"  # the first call's walls: a resumed call skips stages
+    saved = json.loads(walls.read_text()) if walls.exists() else {}
+    saved |= {stage: row["wall_s"] for stage, row in log.items()}
+    walls.write_text(json.dumps(saved, indent=1))
+    stages = [f"collect/{t}" for t in TASKS] + (["perturb/reach"] if len(folders) > 4 else [])
+    return folders, sum(saved.get(s, 0.0) for s in stages)
+
+
+def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
+    fields = ARMS[arm]
+    return PRISMConfig(
+        out=out,
+        steps=scale.steps * fields.get("steps_factor", 1),
+        batch_size=scale.batch_size,
+        seed=seed,
+        rotation_action=fields.get("rotation_action", "delta"),
+        progress=False,
+        resume=True,
+    )
+
+
+def train(cfg: PRISMConfig, folders: list[Path]) -> float:
+    """Trains (or resumes) the run in ``cfg.out``; returns its training wall time [s]."""
+    done = False
+    if (cfg.out / "checkpoint.pt").exists():
+        saved = load_policy(cfg.out)
+        resumed_config(saved.config, cfg)  # a run of another configuration is an error, not reused
+        done = saved.step >= cfg.steps
+    if not done:
+        print(f"onboard manipulation: training {cfg.out} ({cfg.steps} steps)", flush=True)
+        Trainer(cfg).fit([str(f) for f in folders])  # type: ignore[arg-type]
+    records = [json.loads(x) for x in (cfg.out / "metrics.jsonl").read_text().splitlines()]
+    return max(r.get("time_s", 0.0) for r in records)
+
+
+def scored(run: Path, task: str, mode: str, args: Args, scale: Scale) -> dict[str, Any]:
+    """``evaluate`` of ``run`` on the human design, kept in ``run/evals/`` for its checkpoint."""
+    stat = (run / "checkpoint.pt").stat()
+    stamp = [stat.st_size, stat.st_mtime_ns]
+    cache = run / "evals" / f"human_{task}_{mode}_{scale.eval_episodes}_{args.eval_seed}.json"
+    if cache.exists() and json.loads(cache.read_text())["checkpoint"] == stamp:
+        return json.loads(cache.read_text())["result"]
+    result = evaluate(
+        str(run),
+        Morphology.human(),
+        task,
+        scale.eval_episodes,
+        args.eval_seed,
+        mode=mode,  # type: ignore[arg-type]
+        workers=args.workers,
+        image_size=scale.image_size,
+    )
+    lo, hi = result.interval
+    out = {
+        "success": result.success_rate,
+        "ci95": [lo, hi],
+        "episodes": len(result.successes),
+        "wins": int(sum(result.successes)),
+        "median_steps": float(np.median(result.steps)),
+        **result.diagnostics(),
+    }
+    cache.parent.mkdir(exist_ok=True)
+    cache.with_suffix(".tmp").write_text(json.dumps({"checkpoint": stamp, "result": out}))
+    cache.with_suffix(".tmp").replace(cache)
+    return out
+
+
+def main(args: Args) -> dict[str, Any]:
+    scale = SCALES[args.scale]
+    root = (args.runs or Path("runs/onboard_manip")) / args.scale
+    results = (args.runs / "results") if args.runs else Path("docs/results")
+    t0 = time.perf_counter()
+    rows = []
+    for arm in args.arms:
+        folders, collect_s = data_folders(arm, root, scale, args.workers)
+        for seed in args.seeds:
+            cfg = arm_config(arm, scale, seed, root / f"{arm}-s{seed}")
+            train_s = train(cfg, folders)
+            t_eval = time.perf_counter()
+            row: dict[str, Any] = {
+                "arm": arm,
+                "seed": seed,
+                "config": ARMS[arm],
+                "demonstrations_per_task": scale.episodes,
+                "steps": cfg.steps,
+                "collect_min": collect_s / 60,
+                "train_min": train_s / 60,
+                "policy": str(cfg.out),
+            }
+            for task in TASKS:
+                row[task] = scored(cfg.out, task, "onboard", args, scale)
+                row[f"{task} π_P"] = scored(cfg.out, task, "privileged", args, scale)
+            row["eval_min"] = (time.perf_counter() - t_eval) / 60
+            for suffix in ("", " π_P"):  # pooled over the three manipulation tasks
+                wins = sum(row[t + suffix]["wins"] for t in MANIPULATION)
+                n = sum(row[t + suffix]["episodes"] for t in MANIPULATION)
+                row["manipulation" + suffix] = {
+                    "success": wins / n,
+                    "ci95": list(wilson_interval(wins, n)),
+                    "episodes": n,
+                }
+            rows.append(row)
+            print(f"onboard manipulation: {arm} seed {seed}: {_line(row)}", flush=True)
+    payload = {
+        "experiment": NAME,
+        "scale": dataclasses.asdict(scale) | {"name": args.scale},
+        "eval_seed": args.eval_seed,
+        "design": "human",
+        "wall_min": (time.perf_counter() - t0) / 60,
+        "written": time.strftime("%Y-%m-%d %H:%M"),
+        "rows": rows,
+    }
+    write(results, payload, args.name)
+    shown = DEFAULT_ARM if DEFAULT_ARM in args.arms else args.arms[0]
+    print(f"onboard manipulation: {_line(next(r for r in rows if r['arm'] == shown))}")
+    return payload
+
+
+def _line(row: dict[str, Any]) -> str:
+    rates = " ".join(f"{t} {row[t]['success']:.3f}" for t in MANIPULATION)
+    return f"{rates} mean {row['manipulation']['success']:.3f}"
+
+
+def _cell(result: dict[str, Any]) -> str:
+    lo, hi = result["ci95"]
+    return f"{result['success']:.3f} ({lo:.2f}–{hi:.2f})"
+
+
+def write(results: Path, payload: dict[str, Any], name: str = NAME) -> None:
+    """``<name>.json`` (every number), ``.md`` (the table) and ``.png`` (the bars)."""
+    results.mkdir(parents=True, exist_ok=True)
+    (results / f"{name}.json").write_text(json.dumps(payload, indent=1))
+    scale = payload["scale"]
+    header = " | ".join(f"π_R {t}" for t in TASKS) + " | π_R manip. mean"
+    header_p = " | ".join(f"π_P {t}" for t in TASKS)
+    lines = [
+        f"Scale `{scale['name']}`: {scale['episodes']} demonstrations per task (reach, pick, place, "
+        f"close) on random designs, one network, {scale['image_size']}² images, {scale['steps']} "
+        f"steps × {scale['batch_size']} (unless the row says otherwise); {scale['eval_episodes']} "
+        f"held-out episodes per task (seeds from {payload['eval_seed']}) on the human design. "
+        "Success with its 95 % Wilson interval; the manipulation mean pools pick, place and close.",
+        "",
+        f"| arm | seed | steps | {header} | {header_p} | collect [min] | train [min] |",
+        "|---|---|---|" + "---|" * (2 * len(TASKS) + 1) + "---|---|",
+    ]
+    for r in payload["rows"]:
+        cells = " | ".join(_cell(r[t]) for t in TASKS) + f" | {_cell(r['manipulation'])}"
+        cells_p = " | ".join(f"{r[t + ' π_P']['success']:.3f}" for t in TASKS)
+        lines.append(
+            f"| {r['arm']} | {r['seed']} | {r['steps']} | {cells} | {cells_p} "
+            f"| {r['collect_min']:.1f} | {r['train_min']:.1f} |"
+        )
+    (results / f"{name}.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    fig = Figure(figsize=(max(6.0, 1.6 * len(payload["rows"])), 3.4))
+    ax = fig.subplots()
+    labels = [f"{r['arm']}\ns{r['seed']}" for r in payload["rows"]]
+    x = np.arange(len(labels))
+    width = 0.8 / len(MANIPULATION)
+    for i, task in enumerate(MANIPULATION):
+        values = np.array([r[task]["success"] for r in payload["rows"]])
+        ci = np.array([r[task]["ci95"] for r in payload["rows"]]).reshape(-1, 2)
+        err = np.vstack([values - ci[:, 0], ci[:, 1] - values]).clip(min=0)
+        ax.bar(x - 0.4 + width * (i + 0.5), values, width, yerr=err, capsize=3, label=task)
+    ax.set_xticks(x, labels)
+    ax.set_ylim(0, 1)
+    ax.set_ylabel("π_R success, human design (95 % CI)")
+    ax.legend(fontsize=8)
+    fig.savefig(results / f"{name}.png", dpi=110, bbox_inches="tight")
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))
