@@ -44,6 +44,7 @@ from morphgym.mjcf import TASKS, build_model, mjcf_sha1
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
 from morphgym.spatial import axis_angle_quat, quat_mul
+from morphgym.tasks.place import PlaceTask
 
 if TYPE_CHECKING:
     from morphgym.env import MorphEnv
@@ -117,6 +118,8 @@ class CollectConfig:
         key |= {k: getattr(self, k) for k in NOISE_FIELDS if getattr(self, k)}
         if self.rotation_schedule != "fast":
             key["rotation_schedule"] = self.rotation_schedule
+        if self.task == "place":  # its success gained a hold on 2026-12-17: older folders differ
+            key["hold_steps"] = PlaceTask.hold_steps
         return key
 
 

@@ -39,7 +39,7 @@ from morphgym import TASKS, Morphology
 from optimize import experiments as X
 from optimize.evaluate import HELD_OUT_SEED, evaluate, wilson_interval
 from optimize.run import RunConfig, _Timer, collect_stage
-from prism import PRISMConfig, Trainer, load_policy
+from prism import PRISMConfig, PrismDataset, Trainer, load_policy
 from prism.trainer import resumed_config
 
 NAME = "onboard_manip"
@@ -142,7 +142,8 @@ def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
 
 
 def train(cfg: PRISMConfig, folders: list[Path]) -> float:
-    """Trains (or resumes) the run in ``cfg.out``; returns its training wall time [s]."""
+    """Trains (or resumes) the run in ``cfg.out`` on ``folders`` (images held in memory: at these
+    sizes reading them from HDF5 halves the training speed); returns its training wall [s]."""
     done = False
     if (cfg.out / "checkpoint.pt").exists():
         saved = load_policy(cfg.out)
@@ -150,7 +151,7 @@ def train(cfg: PRISMConfig, folders: list[Path]) -> float:
         done = saved.step >= cfg.steps
     if not done:
         print(f"onboard manipulation: training {cfg.out} ({cfg.steps} steps)", flush=True)
-        Trainer(cfg).fit([str(f) for f in folders])  # type: ignore[arg-type]
+        Trainer(cfg).fit(PrismDataset(folders, cache_images=True))
     records = [json.loads(x) for x in (cfg.out / "metrics.jsonl").read_text().splitlines()]
     return max(r.get("time_s", 0.0) for r in records)
 

@@ -15,15 +15,23 @@ if TYPE_CHECKING:
     from morphgym.env import MorphEnv
     from morphgym.scene import Scene
 
+RELEASE_HOLD_STEPS = 10  # steps the released cube must stay inside: the episode's last ~1/4
+
 
 class PlaceTask(Task):
     """Initial state: one cabinet drawn as the goal with its door open (1.4–1.7 rad), the other
     closed; the arm holding the cube above the table, gripper down. Success: the cube inside the goal
-    cabinet and no finger touching it (released). ``ee_goal``: the release pose inside the cabinet
-    (gripper pointing in, tilted ``PLACE_TILT`` down)."""
+    cabinet and no finger touching it (released) for more than ``hold_steps`` steps. ``ee_goal``:
+    the release pose inside the cabinet (gripper pointing in, tilted ``PLACE_TILT`` down).
+
+    The hold (since 2026-12-17; before, the first released step ended the episode) makes "released"
+    mean the hand has let go and the cube stays, and it gives the demonstrations more than one frame
+    of the open-fingers label: with one, BC never opened the hand (docs/results.md, "π_R on the
+    manipulation tasks")."""
 
     name = "place"
     index = 2
+    hold_steps = RELEASE_HOLD_STEPS
 
     def setup(self, env: MorphEnv, rng: np.random.Generator) -> None:
         self.cabinet = int(rng.integers(len(C.CABINET_NAMES)))

@@ -229,5 +229,14 @@ def test_dart_records_clean_labels_and_the_noisy_actions_it_executed(tmp_path):
     assert not np.allclose(executed[:, 3:7], labels[:, 3:7])
     clean = small(tmp_path / "clean", episodes=1)
     assert "noise_xyz" not in clean.dataset_key()  # noise-free folders keep their key
+    assert "hold_steps" not in clean.dataset_key()
+    # place's success gained a hold: a place folder collected before it is refused, not extended
+    place = small(tmp_path / "place", task="place")
+    assert place.dataset_key()["hold_steps"] == 10
+    (tmp_path / "place").mkdir()
+    old_key = {k: v for k, v in place.dataset_key().items() if k != "hold_steps"}
+    (tmp_path / "place" / "collect.json").write_text(json.dumps(old_key))
+    with pytest.raises(Exception, match="holds a dataset collected with"):
+        collect(place)
     with pytest.raises(Exception, match="kick_prob"):
         small(tmp_path / "bad", kick_prob=1.5)

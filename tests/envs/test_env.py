@@ -88,6 +88,30 @@ def test_place_starts_holding_and_contact_flag():
     assert obs["privileged"]["contact"][1] < 0.03
 
 
+def test_place_succeeds_only_once_the_released_cube_stays():
+    """The expert's release: success comes more than ``hold_steps`` steps after the fingers let go
+    of the cube inside the cabinet, so the demonstration holds that many open-fingers labels."""
+    import morphgym
+    from morphgym.tasks.place import PlaceTask
+
+    env = make("place")
+    obs, info = env.reset(seed=3)
+    expert = morphgym.make_expert(env)
+    expert.reset(obs, info)
+    released = None
+    for step in range(200):
+        action = expert.act(obs)
+        obs, _, terminated, truncated, info = env.step(action)
+        terms = info["terms"]
+        if released is None and terms["object_inside"] and not terms["touching"]:
+            released = step
+        if terminated or truncated:
+            break
+    assert info["is_success"] and released is not None
+    assert step - released == PlaceTask.hold_steps == 10
+    assert info["terms"]["held_steps"] == PlaceTask.hold_steps + 1
+
+
 def test_reach_goal_in_observation():
     """Reach puts the goal pose in obs['goal']; the other tasks leave it zero."""
     env = make("reach")
