@@ -21,6 +21,7 @@ from morphgym.experts import FAILURE_REASONS, Expert, make_expert
 from morphgym.mjcf import TASKS, build_mjcf, build_model, mjcf_sha1
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS, register_envs
+from morphgym.task_table import TASK_TABLE, TaskSpec
 from morphgym.vector import make_vec
 from morphgym.wrappers import FlatDictObservation
 
@@ -34,6 +35,7 @@ __all__ = [
     "LINKS",
     "ROTATION_ACTIONS",
     "TASKS",
+    "TASK_TABLE",
     "ActionError",
     "EnvConfigError",
     "Expert",
@@ -42,6 +44,7 @@ __all__ = [
     "MorphgymError",
     "Morphology",
     "MorphologyError",
+    "TaskSpec",
     "build_mjcf",
     "build_model",
     "make_expert",

@@ -17,7 +17,7 @@ from morphgym.morphology import MorphLike, Morphology
 from morphgym.rendering import CameraRenderer
 from morphgym.scene import Scene
 from morphgym.spatial import quat_conj, quat_mul, shorten_rotation, yaw_quat
-from morphgym.tasks import TASK_CLASSES
+from morphgym.task_table import EXPERTS, TASK_CLASSES
 
 PRIVILEGED_SIZES: dict[str, int] = {
     "joints": 8,
@@ -122,10 +122,7 @@ class MorphEnv(gym.Env):
             )
         self.task_name = task
         self.rotation_action = rotation_action
-        # The target mode turns as fast as the task's expert (morphgym.experts names no env at
-        # import time, so importing it here makes no cycle).
-        from morphgym.experts import EXPERTS
-
+        # The target mode turns as fast as the task's expert.
         self.target_turn = EXPERTS[task].rotation_speed  # [rad per step]
         self.image_size = int(image_size)
         self.render_mode = render_mode
@@ -139,13 +136,13 @@ class MorphEnv(gym.Env):
             {
                 "image": spaces.Box(0, 255, (self.image_size, self.image_size, 3), np.uint8),
                 "goal": _unit(7),
-                "task": spaces.Box(0.0, 1.0, (4,), np.float32),
+                "task": spaces.Box(0.0, 1.0, (len(TASKS),), np.float32),
                 "morph": _unit(7),
                 "privileged": spaces.Dict({k: _unit(PRIVILEGED_SIZES[k]) for k in PRIVILEGED_KEYS}),
             }
         )
         self.action_space = spaces.Box(ACTION_LOW, ACTION_HIGH, dtype=np.float32)
-        self._task_onehot = np.eye(4, dtype=np.float32)[self.task.index]
+        self._task_onehot = np.eye(len(TASKS), dtype=np.float32)[self.task.index]
         self.model: mujoco.MjModel | None = None
         self._onboard: CameraRenderer | None = None
         self._overview: CameraRenderer | None = None

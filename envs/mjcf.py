@@ -20,8 +20,10 @@ import numpy as np
 from morphgym import constants as C
 from morphgym.errors import EnvConfigError
 from morphgym.morphology import MorphLike, Morphology
+from morphgym.task_table import TASK_TABLE
 
-TASKS: tuple[str, ...] = ("reach", "pick", "place", "close")
+#: Task names in the order of the one-hot ``task`` observation (from the task table).
+TASKS: tuple[str, ...] = tuple(spec.name for spec in TASK_TABLE)
 ROBOT_GEOM_GROUP = 1  # visual group of every robot geom
 
 _RGBA_ROBOT = (0.82, 0.84, 0.86, 1.0)

@@ -5,14 +5,10 @@ from __future__ import annotations
 import gymnasium as gym
 
 from morphgym import constants as C
+from morphgym.task_table import TASK_TABLE
 
-#: Env id by task name.
-ENV_IDS: dict[str, str] = {
-    "reach": "MorphReach-v0",
-    "pick": "MorphPick-v0",
-    "place": "MorphPlace-v0",
-    "close": "MorphClose-v0",
-}
+#: Env id by task name (from the task table).
+ENV_IDS: dict[str, str] = {spec.name: spec.env_id for spec in TASK_TABLE}
 
 
 def register_envs() -> None:

@@ -22,8 +22,9 @@ from optimize.errors import OptimizeError
 Mode = Literal["onboard", "privileged", "expert"]
 Backend = Literal["process", "ray"]
 Precision = Literal["float32", "bfloat16"]
-#: The paper's episodes per design: 500 reach episodes, 200 per manipulation sub-task.
-PAPER_EPISODES = {"reach": 500, "pick": 200, "place": 200, "close": 200}
+#: The paper's episodes per design: 500 reach episodes, 200 per manipulation sub-task (from the
+#: task table).
+PAPER_EPISODES: dict[str, int] = {spec.name: spec.paper_episodes for spec in morphgym.TASK_TABLE}
 #: First episode seed of every search and experiment evaluation. Collection attempt i uses seed i
 #: (from ``--seed``, 0 by default), and a seed fixes the goal, object and door, so a surrogate scored
 #: from seed 0 would replay its own training episodes' tasks; evaluations start here instead.

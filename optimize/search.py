@@ -30,7 +30,7 @@ import optuna.storages.journal
 import tyro
 from tqdm import tqdm
 
-from morphgym import DELTA_RANGES, LINKS, Morphology
+from morphgym import DELTA_RANGES, LINKS, TASKS, Morphology
 from optimize.errors import OptimizeError
 from optimize.evaluate import HELD_OUT_SEED, EvalResult, evaluate
 from optimize.pruning import (
@@ -46,10 +46,11 @@ from optimize.pruning import (
     total_env_steps,
 )
 
+#: The tasks a design is scored on, by ``--task`` (from the task table, in its order).
 TASK_GROUPS: dict[str, tuple[str, ...]] = {
     "reach": ("reach",),
-    "manipulation": ("pick", "place", "close"),
-    "all": ("reach", "pick", "place", "close"),
+    "manipulation": tuple(task for task in TASKS if task != "reach"),
+    "all": TASKS,
 }
 Objective = Callable[[Morphology], float]
 

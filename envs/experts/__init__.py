@@ -13,17 +13,6 @@ from morphgym.experts.base import (
     RotationSchedule,
     Waypoint,
 )
-from morphgym.experts.close import CloseExpert
-from morphgym.experts.pick import PickExpert
-from morphgym.experts.place import PlaceExpert
-from morphgym.experts.reach import ReachExpert
-
-EXPERTS: dict[str, type[Expert]] = {
-    "reach": ReachExpert,
-    "pick": PickExpert,
-    "place": PlaceExpert,
-    "close": CloseExpert,
-}
 
 
 def make_expert(env: gym.Env, rotation_schedule: RotationSchedule = "fast") -> Expert:
@@ -34,6 +23,8 @@ def make_expert(env: gym.Env, rotation_schedule: RotationSchedule = "fast") -> E
         rotation_schedule: ``fast`` turns the gripper at up to ``Expert.rotation_speed`` per step
             from the first step; ``slerp`` spreads the turn along the approach.
     """
+    from morphgym.task_table import EXPERTS
+
     task = getattr(env.unwrapped, "task_name", None)
     if task not in EXPERTS:
         raise EnvConfigError(
@@ -43,7 +34,6 @@ def make_expert(env: gym.Env, rotation_schedule: RotationSchedule = "fast") -> E
 
 
 __all__ = [
-    "EXPERTS",
     "FAILURE_REASONS",
     "ROTATION_SCHEDULES",
     "Expert",

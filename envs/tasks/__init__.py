@@ -8,8 +8,4 @@ from morphgym.tasks.pick import PickTask
 from morphgym.tasks.place import PlaceTask
 from morphgym.tasks.reach import ReachTask
 
-TASK_CLASSES: dict[str, type[Task]] = {
-    cls.name: cls for cls in (ReachTask, PickTask, PlaceTask, CloseTask)
-}
-
-__all__ = ["TASK_CLASSES", "CloseTask", "PickTask", "PlaceTask", "ReachTask", "Task"]
+__all__ = ["CloseTask", "PickTask", "PlaceTask", "ReachTask", "Task"]

@@ -8,8 +8,8 @@ import pytest
 
 import morphgym
 from morphgym import ENV_IDS, EnvConfigError
-from morphgym.experts import EXPERTS
 from morphgym.spatial import quat_angle
+from morphgym.task_table import EXPERTS
 
 
 @pytest.mark.parametrize("task", ["reach", "place"])

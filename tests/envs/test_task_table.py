@@ -1,0 +1,78 @@
+"""The task table: one row per task, and every other task list derived from it."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import morphgym
+from morphgym import TASK_TABLE, EnvConfigError, MorphEnv, TaskSpec
+from morphgym.experts.pick import PickExpert
+from morphgym.tasks import PickTask
+from optimize.evaluate import PAPER_EPISODES
+from optimize.search import TASK_GROUPS
+
+ROWS = {spec.name: spec for spec in TASK_TABLE}
+
+
+def test_order_indices_and_env_ids():
+    """The rows are reach, pick, place, close at indices 0–3 with the MorphX-v0 ids."""
+    assert [(s.name, s.index, s.env_id) for s in TASK_TABLE] == [
+        ("reach", 0, "MorphReach-v0"),
+        ("pick", 1, "MorphPick-v0"),
+        ("place", 2, "MorphPlace-v0"),
+        ("close", 3, "MorphClose-v0"),
+    ]
+
+
+def test_paper_episodes():
+    """The paper evaluates 500 reach episodes per design and 200 of each other task."""
+    assert [s.paper_episodes for s in TASK_TABLE] == [500, 200, 200, 200]
+
+
+def test_task_classes_agree_with_their_rows():
+    """Each row's task class carries the row's name and index."""
+    assert [(s.task_class.name, s.task_class.index) for s in TASK_TABLE] == [
+        (s.name, s.index) for s in TASK_TABLE
+    ]
+
+
+def test_a_row_at_the_wrong_index_is_refused():
+    """A row whose task class sits at another index raises EnvConfigError."""
+    with pytest.raises(EnvConfigError, match="PickTask"):
+        TaskSpec("pick", 0, "MorphPick-v0", PickTask, PickExpert, paper_episodes=200)
+
+
+def test_derived_lists_equal_the_table():
+    """TASKS, ENV_IDS, PAPER_EPISODES and TASK_GROUPS read off the table."""
+    assert morphgym.TASKS == ("reach", "pick", "place", "close")
+    assert morphgym.TASKS == tuple(s.name for s in TASK_TABLE)
+    assert morphgym.ENV_IDS == {s.name: s.env_id for s in TASK_TABLE}
+    assert PAPER_EPISODES == {s.name: s.paper_episodes for s in TASK_TABLE}
+    assert TASK_GROUPS == {
+        "reach": ("reach",),
+        "manipulation": ("pick", "place", "close"),
+        "all": ("reach", "pick", "place", "close"),
+    }
+
+
+def test_prism_schema_has_the_table_order():
+    """prism's own copy of the task names (it may not import morphgym) is the table's order."""
+    from prism.schema import TASKS
+
+    assert tuple(s.name for s in TASK_TABLE) == TASKS
+
+
+@pytest.mark.parametrize("task", ROWS)
+def test_env_id_makes_that_task(task):
+    """gym.make(row.env_id) builds a MorphEnv of that task whose one-hot is 1 at row.index."""
+    spec = ROWS[task]
+    env = gym.make(spec.env_id, image_size=16)
+    try:
+        assert isinstance(env.unwrapped, MorphEnv)
+        assert env.unwrapped.task_name == spec.name
+        obs, _ = env.reset(seed=0)
+        expected = np.zeros(len(TASK_TABLE), dtype=np.float32)
+        expected[spec.index] = 1.0
+        np.testing.assert_array_equal(obs["task"], expected)
+    finally:
+        env.close()
