@@ -148,6 +148,15 @@ REACH_GOAL_X: Final[tuple[float, float]] = (0.34, 0.52)
 REACH_GOAL_Y: Final[tuple[float, float]] = (-0.25, 0.25)
 REACH_GOAL_Z: Final[tuple[float, float]] = (TABLE_HEIGHT + 0.12, TABLE_HEIGHT + 0.40)
 
+#: Place: the goal door's opening [rad]; where the arm holds the cube: x, y and height above the table [m].
+PLACE_DOOR_OPEN: Final[tuple[float, float]] = (1.4, 1.7)
+PLACE_HOLD_X: Final[tuple[float, float]] = (0.38, 0.48)
+PLACE_HOLD_Y: Final[tuple[float, float]] = (-0.10, 0.10)
+PLACE_HOLD_HEIGHT: Final[tuple[float, float]] = (0.16, 0.24)
+#: Close: the goal door's opening [rad]; the cube's and the hand's scatter about their spots [m].
+CLOSE_DOOR_OPEN: Final[tuple[float, float]] = (1.2, 1.6)
+CLOSE_SCATTER: Final[float] = 0.02
+
 # ---------------------------------------------------------------------------- simulation
 TIMESTEP: Final[float] = 0.002  # physics step [s]
 CONTROL_HZ: Final[float] = 20.0  # policy / action rate [Hz]

@@ -19,6 +19,7 @@ import numpy as np
 import tyro
 from tqdm import tqdm
 
+from morphgym import constants as C
 from morphgym.experts import make_expert
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
@@ -85,7 +86,7 @@ def run_demo(cfg: DemoConfig) -> Path:
         tiles.append(np.concatenate(row, axis=1))
         video = cfg.out / f"{name}.mp4"
         # imageio's stub wants List[ArrayLike] (invariant); its docs take any sequence of arrays.
-        imageio.mimwrite(video, frames, fps=20, macro_block_size=1)  # type: ignore[arg-type]
+        imageio.mimwrite(video, frames, fps=int(C.CONTROL_HZ), macro_block_size=1)  # type: ignore[arg-type]
         summary[name] = {
             "morph": morph.to_dict(),
             "lengths": morph.lengths(),

@@ -34,6 +34,7 @@ from morphgym.mjcf import ROBOT_GEOM_GROUP, TASKS
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
 from morphgym.spatial import QUAT_DOWN, quat_angle
+from morphgym.tasks.reach import ANGLE_TOLERANCE
 
 if TYPE_CHECKING:
     from morphgym.env import MorphEnv
@@ -123,7 +124,7 @@ def reachability(morph: Morphology, points: int, seed: int) -> float:
         env.forward()
         pos, quat = env.scene.ee_pos(env.data), env.scene.ee_quat(env.data)
         reached += bool(
-            np.linalg.norm(pos - target) < 0.01 and quat_angle(quat, QUAT_DOWN) < 0.1745
+            np.linalg.norm(pos - target) < 0.01 and quat_angle(quat, QUAT_DOWN) < ANGLE_TOLERANCE
         )
     env.close()
     return reached / points

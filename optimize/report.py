@@ -34,7 +34,7 @@ from matplotlib.figure import Figure
 
 import morphgym
 from morphgym import BASE_LENGTHS, DELTA_RANGES, LINKS, Morphology
-from morphgym.constants import OVERVIEW_SIZE
+from morphgym.constants import CONTROL_HZ, OVERVIEW_SIZE
 from optimize.errors import OptimizeError
 from optimize.evaluate import HELD_OUT_SEED, wilson_interval
 from optimize.pruning import cost_lines, total_env_steps, trial_costs
@@ -329,7 +329,11 @@ def replay(
         policy = load_policy(scfg.policy)  # type: ignore[arg-type]
     firsts: list[np.ndarray] = []
     outcomes: dict[str, dict[str, Any]] = {}
-    writer = None if video is None else imageio.get_writer(video, fps=20, macro_block_size=1)
+    writer = (
+        None
+        if video is None
+        else imageio.get_writer(video, fps=int(CONTROL_HZ), macro_block_size=1)
+    )
     try:
         for task in TASK_GROUPS[scfg.task]:
             env = gym.make(

@@ -29,22 +29,22 @@ class CloseTask(Task):
 
     def setup(self, env: MorphEnv, rng: np.random.Generator) -> None:
         self.cabinet = int(rng.integers(len(C.CABINET_NAMES)))
-        env.set_doors({self.cabinet: rng.uniform(1.2, 1.6)})
+        env.set_doors({self.cabinet: rng.uniform(*C.CLOSE_DOOR_OPEN)})
         env.forward()
         center = env.scene.interior_center(env.data, self.cabinet)
         floor = C.TABLE_HEIGHT + C.CABINET_WALL
         env.set_object(
             np.array(
                 [
-                    center[0] + rng.uniform(-0.02, 0.02),
-                    center[1] + rng.uniform(-0.02, 0.02),
+                    center[0] + rng.uniform(-C.CLOSE_SCATTER, C.CLOSE_SCATTER),
+                    center[1] + rng.uniform(-C.CLOSE_SCATTER, C.CLOSE_SCATTER),
                     floor + C.OBJECT_HALF,
                 ]
             ),
             np.array([1.0, 0.0, 0.0, 0.0]),
         )
         pose = post_place_pose(center)
-        pose[:3] += rng.uniform(-0.02, 0.02, size=3)
+        pose[:3] += rng.uniform(-C.CLOSE_SCATTER, C.CLOSE_SCATTER, size=3)
         env.place_arm(pose[:3], pose[3:], home="forward")
         env.set_fingers(1.0)
 

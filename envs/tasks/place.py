@@ -35,12 +35,12 @@ class PlaceTask(Task):
 
     def setup(self, env: MorphEnv, rng: np.random.Generator) -> None:
         self.cabinet = int(rng.integers(len(C.CABINET_NAMES)))
-        env.set_doors({self.cabinet: rng.uniform(1.4, 1.7)})
+        env.set_doors({self.cabinet: rng.uniform(*C.PLACE_DOOR_OPEN)})
         hold = np.array(
             [
-                rng.uniform(0.38, 0.48),
-                rng.uniform(-0.10, 0.10),
-                C.TABLE_HEIGHT + rng.uniform(0.16, 0.24),
+                rng.uniform(*C.PLACE_HOLD_X),
+                rng.uniform(*C.PLACE_HOLD_Y),
+                C.TABLE_HEIGHT + rng.uniform(*C.PLACE_HOLD_HEIGHT),
             ]
         )
         env.place_arm(hold, down_quat(rng.uniform(-0.3, 0.3)), home="down")
