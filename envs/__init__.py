@@ -21,6 +21,7 @@ from morphgym.experts import FAILURE_REASONS, Expert, make_expert
 from morphgym.mjcf import TASKS, build_mjcf, build_model, mjcf_sha1
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS, register_envs
+from morphgym.rendering import side_by_side
 from morphgym.task_table import TASK_TABLE, TaskSpec
 from morphgym.vector import make_vec
 from morphgym.wrappers import FlatDictObservation
@@ -50,4 +51,5 @@ __all__ = [
     "make_expert",
     "make_vec",
     "mjcf_sha1",
+    "side_by_side",
 ]

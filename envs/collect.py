@@ -43,6 +43,7 @@ from morphgym.experts import make_expert
 from morphgym.mjcf import TASKS, build_model, mjcf_sha1
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
+from morphgym.rendering import side_by_side
 from morphgym.spatial import axis_angle_quat, quat_mul
 from morphgym.tasks.place import PlaceTask
 
@@ -462,7 +463,7 @@ def write_videos(folder: Path, count: int) -> list[Path]:
                 g = f["data"][name]
                 model = build_model(Morphology.from_any(g.attrs["morph"]), str(g.attrs["task"]))
                 data = mujoco.MjData(model)
-                frames = []
+                frames: list[np.ndarray] = []
                 with mujoco.Renderer(model, *C.OVERVIEW_SIZE) as renderer:
                     h = C.OVERVIEW_SIZE[0]
                     with mujoco.Renderer(model, h, h) as onboard:
@@ -471,7 +472,7 @@ def write_videos(folder: Path, count: int) -> list[Path]:
                             mujoco.mj_forward(model, data)
                             renderer.update_scene(data, camera="overview")
                             onboard.update_scene(data, camera="onboard")
-                            frames.append(np.concatenate([renderer.render(), onboard.render()], 1))
+                            frames.append(side_by_side(renderer.render(), onboard.render()))
                 video = out / f"{g.attrs['task']}_seed{int(g.attrs['seed'])}.mp4"
                 # imageio's stub wants List[ArrayLike] (invariant); its docs take any sequence
                 # of arrays.

@@ -23,6 +23,7 @@ from morphgym import constants as C
 from morphgym.experts import make_expert
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
+from morphgym.rendering import side_by_side
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,15 +43,6 @@ class DemoConfig:
             )
 
 
-def _side_by_side(overview: np.ndarray, onboard: np.ndarray) -> np.ndarray:
-    h = overview.shape[0]
-    reps = max(1, h // onboard.shape[0])
-    big = np.kron(onboard, np.ones((reps, reps, 1), dtype=np.uint8))
-    pad = np.zeros((h, big.shape[1], 3), dtype=np.uint8)
-    pad[: big.shape[0]] = big[:h]
-    return np.concatenate([overview, pad], axis=1)
-
-
 def run_demo(cfg: DemoConfig) -> Path:
     """Runs the demo and returns the output folder."""
     cfg.out.mkdir(parents=True, exist_ok=True)
@@ -62,7 +54,8 @@ def run_demo(cfg: DemoConfig) -> Path:
     t0 = time.perf_counter()
     steps = 0
     for name, morph in designs.items():
-        frames, row, outcome = [], [], {}
+        frames: list[np.ndarray] = []
+        row, outcome = [], {}
         for task, env_id in ENV_IDS.items():
             env = gym.make(env_id, morph=morph, image_size=cfg.image_size, render_mode="rgb_array")
             expert = make_expert(env)
@@ -70,12 +63,12 @@ def run_demo(cfg: DemoConfig) -> Path:
             expert.reset(obs, info)
             overview = env.render()
             assert isinstance(overview, np.ndarray)  # render_mode="rgb_array"
-            row.append(_side_by_side(overview[::2, ::2], obs["image"]))
+            row.append(side_by_side(overview[::2, ::2], obs["image"]))
             for _ in range(cfg.steps):
                 obs, _, terminated, truncated, info = env.step(expert.act(obs))
                 frame = env.render()
                 assert isinstance(frame, np.ndarray)
-                frames.append(_side_by_side(frame, obs["image"]))
+                frames.append(side_by_side(frame, obs["image"]))
                 steps += 1
                 if terminated or truncated:
                     break

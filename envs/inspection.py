@@ -33,6 +33,7 @@ from morphgym.experts import make_expert
 from morphgym.mjcf import ROBOT_GEOM_GROUP, TASKS
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
+from morphgym.rendering import side_by_side
 from morphgym.spatial import QUAT_DOWN, quat_angle
 from morphgym.tasks.reach import ANGLE_TOLERANCE
 
@@ -95,17 +96,6 @@ def _target(env: Any, task: str) -> tuple[mujoco.mjtObj, set[int]]:
     return mujoco.mjtObj.mjOBJ_GEOM, {model.geom("object").id}
 
 
-def _tile(overview: np.ndarray, onboard: np.ndarray) -> np.ndarray:
-    """Overview | onboard view, the onboard image scaled up (nearest pixel) to the overview's
-    height, both at half size."""
-    h = overview.shape[0]
-    k = max(1, h // onboard.shape[0])
-    big = np.kron(onboard, np.ones((k, k, 1), np.uint8))[:h]
-    pad = np.zeros((h, big.shape[1], 3), np.uint8)
-    pad[: big.shape[0]] = big
-    return np.concatenate([overview, pad], axis=1)[::2, ::2]
-
-
 def reachability(morph: Morphology, points: int, seed: int) -> float:
     """Fraction of reach-workspace points (gripper down) that reset-time IK reaches."""
     env = cast("MorphEnv", gym.make(ENV_IDS["reach"], morph=morph, image_size=16).unwrapped)
@@ -153,7 +143,7 @@ def inspect(cfg: InspectConfig) -> dict[str, Any]:
             if k == 0:
                 overview = env.render()
                 assert isinstance(overview, np.ndarray)  # render_mode="rgb_array"
-                tiles.append(_tile(overview, obs["image"]))
+                tiles.append(side_by_side(overview, obs["image"])[::2, ::2])  # half size
             objtype, ids = _target(u, task)
             while True:
                 fraction = meter.visible_fraction(u.data, objtype, ids)

@@ -1,9 +1,10 @@
-"""An offscreen camera renderer that keeps its GL context when the model changes.
+"""Rendering: an offscreen camera renderer that keeps its GL context when the model changes, and the
+overview | onboard picture that the demo, the inspection sheet, the collection and report videos share.
 
 ``mujoco.Renderer`` creates a new GL context per model; on llvmpipe that costs ~150 ms (context set-up
-and shader compilation on the first frame), which dominated a design switch. This renderer creates its
-context once and, on :meth:`set_model`, only rebuilds the ``MjrContext`` and ``MjvScene`` (~6 ms). The
-images are the same as ``mujoco.Renderer``'s (checked by
+and shader compilation on the first frame), which dominated a design switch. :class:`CameraRenderer`
+creates its context once and, on :meth:`~CameraRenderer.set_model`, only rebuilds the ``MjrContext``
+and ``MjvScene`` (~6 ms). The images are the same as ``mujoco.Renderer``'s (checked by
 ``tests/envs/test_env.py::test_onboard_image_after_a_design_switch``).
 
 The GL context is made by the first :meth:`~CameraRenderer.render`, in the process that renders:
@@ -16,8 +17,12 @@ render: use ``spawn`` (``morphgym.make_vec`` does).
 
 from __future__ import annotations
 
+from typing import Literal
+
 import mujoco
 import numpy as np
+
+FITS = ("pad", "crop")
 
 
 class CameraRenderer:
@@ -97,3 +102,38 @@ class CameraRenderer:
             self._context = None
         self._gl.free()
         self._gl = None
+
+
+def side_by_side(
+    overview: np.ndarray, onboard: np.ndarray, *, fit: Literal["pad", "crop"] = "pad"
+) -> np.ndarray:
+    """Overview | onboard image, the onboard one scaled up (nearest pixel) to the overview's height.
+
+    The onboard image is repeated ``k = max(1, H // h)`` times along each axis, an integer factor so
+    that every camera pixel stays a sharp ``k × k`` block.
+
+    Args:
+        overview: (H, W, 3) uint8.
+        onboard: (h, w, 3) uint8.
+        fit: how the two heights meet when ``k·h ≠ H``. ``"pad"`` keeps the overview whole: the
+            onboard block sits at the top of a black (H, k·w) panel, cut to H rows if taller.
+            ``"crop"`` cuts both to the shorter one's height, dropping bottom rows.
+
+    Returns:
+        (H, W + k·w, 3) uint8 with ``"pad"``; (min(H, k·h), W + k·w, 3) uint8 with ``"crop"``.
+    """
+    if fit not in FITS:
+        raise ValueError(f"fit {fit!r} is not one of {list(FITS)}")
+    if overview.ndim != 3 or onboard.ndim != 3 or overview.shape[2] != onboard.shape[2]:
+        raise ValueError(
+            f"need two (H, W, C) images with the same C, got {overview.shape} and {onboard.shape}"
+        )
+    h = overview.shape[0]
+    k = max(1, h // onboard.shape[0])
+    big = onboard.repeat(k, axis=0).repeat(k, axis=1)  # (k·h, k·w, 3)
+    if fit == "crop":
+        rows = min(h, big.shape[0])
+        return np.concatenate([overview[:rows], big[:rows]], axis=1)
+    panel = np.zeros((h, big.shape[1], big.shape[2]), dtype=big.dtype)
+    panel[: big.shape[0]] = big[:h]
+    return np.concatenate([overview, panel], axis=1)

@@ -37,7 +37,7 @@ import numpy as np
 import tyro
 from matplotlib.figure import Figure
 
-from morphgym import Morphology
+from morphgym import Morphology, side_by_side
 from morphgym.collect import CollectConfig, collect
 from morphgym.dataset import read_shard_attrs, shard_paths
 from morphgym.perturb import PerturbConfig, perturb
@@ -390,10 +390,7 @@ def episode_strip(policy: Path, seed: int, image_size: int, path: Path, every: i
     pairs = []
     for step in range(6 * every):
         if step % every == 0:
-            overview = env.render()
-            zoom = overview.shape[0] // image_size
-            onboard = np.kron(obs["image"], np.ones((zoom, zoom, 1), dtype=np.uint8))
-            pairs.append(np.concatenate([overview[: onboard.shape[0]], onboard], axis=1))
+            pairs.append(side_by_side(env.render(), obs["image"], fit="crop"))
         obs, _, terminated, truncated, _ = env.step(np.asarray(policy_.act(obs)))
         if terminated or truncated:
             break

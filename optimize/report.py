@@ -33,7 +33,7 @@ import tyro
 from matplotlib.figure import Figure
 
 import morphgym
-from morphgym import BASE_LENGTHS, DELTA_RANGES, LINKS, Morphology
+from morphgym import BASE_LENGTHS, DELTA_RANGES, LINKS, Morphology, side_by_side
 from morphgym.constants import CONTROL_HZ, OVERVIEW_SIZE
 from optimize.errors import OptimizeError
 from optimize.evaluate import HELD_OUT_SEED, wilson_interval
@@ -299,7 +299,7 @@ def plot_lengths(human: Design, best: Design, path: Path) -> None:
 def _frame(env: gym.Env, onboard: mujoco.Renderer) -> np.ndarray:
     """Overview (480 × 640) | onboard (480 × 480) of the env's current state: (480, 1120, 3) uint8."""
     onboard.update_scene(env.unwrapped.data, camera="onboard")  # type: ignore[attr-defined]
-    return np.concatenate([env.render(), onboard.render()], axis=1)
+    return side_by_side(env.render(), onboard.render())
 
 
 def replay(

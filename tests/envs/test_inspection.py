@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from morphgym.inspection import InspectConfig, OcclusionMeter, _tile, inspect
+from morphgym.inspection import InspectConfig, OcclusionMeter, inspect
 
 
 def test_occlusion_meter_sees_the_arm_hide_the_cube():
@@ -47,15 +47,3 @@ def test_random_is_refused():
     """inspect needs one design."""
     with pytest.raises(ValueError, match="needs one design"):
         InspectConfig(morph="random")
-
-
-def test_renders_tile_scales_the_onboard_view_to_the_overview_height():
-    """A 64² onboard image beside a 480-high overview fills 448 of its rows, pixel for pixel."""
-    overview = np.full((480, 640, 3), 200, np.uint8)
-    onboard = np.arange(64 * 64 * 3, dtype=np.uint32).reshape(64, 64, 3).astype(np.uint8)
-    tile = _tile(overview, onboard)
-    assert tile.shape == (240, (640 + 448) // 2, 3)
-    np.testing.assert_array_equal(
-        tile[:224, 320:], np.repeat(np.repeat(onboard, 7, 0), 7, 1)[::2, ::2]
-    )
-    assert not tile[224:, 320:].any()  # below the onboard view: black
