@@ -10,10 +10,10 @@ Row 0 (``paper``) is the paper's PRISM. The other arms carry the levers that mad
 frames (reach only: a perturbed held cube would float) and more optimiser steps. ``--seeds 0 1`` adds
 training seeds.
 
-Time here (2 cores, measured 2026-12-17): ``small`` collects 4 × 300 demonstrations in ~4 min (once),
-perturbs the reach ones in ~0.5 min, trains 6000 steps in ~5 min an arm (``target-3x``: ~15 min) and
-evaluates 4 tasks × 2 branches × 64 episodes in ~6 min an arm; ≈ 25 min for the default two arms.
-``tiny`` (the tests) takes about two minutes.
+Time here (2 cores, measured 2026-12-17): ``small`` collects 4 × 300 demonstrations in ~8.5 min
+(once; the perturbed reach frames 0.5 min more), trains 6000 steps in ~7 min an arm (``*-3x``: ~20
+min) and evaluates 4 tasks × 2 branches × 64 episodes in ~5 min an arm: ≈ 35 min for the default two
+arms. ``tiny`` (the tests) takes about three minutes.
 
     python examples/exp_onboard_manip.py --scale small
     python examples/exp_onboard_manip.py --scale small --arms paper target-rot target-3x --seeds 0 1
@@ -87,7 +87,7 @@ class Args:
 
     scale: Annotated[
         Literal["tiny", "small"],
-        tyro.conf.arg(help="tiny (the tests, ~2 min) or small (experiment D's, ~25 min)"),
+        tyro.conf.arg(help="tiny (the tests, ~3 min) or small (experiment D's, ~35 min)"),
     ] = "small"
     arms: Annotated[tuple[str, ...], tyro.conf.arg(help=f"arms to run, of {list(ARMS)}")] = (
         "paper",
