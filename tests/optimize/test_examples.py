@@ -66,7 +66,7 @@ def test_onboard_manipulation_experiment_writes_its_results(tmp_path):
     task on the human design, md/json/png and the last line; a rerun resumes from disk."""
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     command = [sys.executable, str(EXAMPLES / "exp_onboard_manip.py"), "--scale", "tiny"]
-    command += ["--runs", str(tmp_path), "--arms", "perturb-32-target"]
+    command += ["--runs", str(tmp_path), "--arms", "perturb-32-target", "--workers", "1"]
     first = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
     assert first.returncode == 0, first.stderr[-3000:]
     last = first.stdout.strip().splitlines()[-1]
