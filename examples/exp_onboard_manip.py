@@ -277,18 +277,15 @@ def write(results: Path, payload: dict[str, Any], name: str = NAME) -> None:
     print("\n".join(lines))
     fig = Figure(figsize=(max(6.0, 1.6 * len(payload["rows"])), 3.4))
     ax = fig.subplots()
-    labels = [f"{r['arm']}\ns{r['seed']}" for r in payload["rows"]]
-    x = np.arange(len(labels))
-    width = 0.8 / len(MANIPULATION)
-    for i, task in enumerate(MANIPULATION):
-        values = np.array([r[task]["success"] for r in payload["rows"]])
-        ci = np.array([r[task]["ci95"] for r in payload["rows"]]).reshape(-1, 2)
-        err = np.vstack([values - ci[:, 0], ci[:, 1] - values]).clip(min=0)
-        ax.bar(x - 0.4 + width * (i + 0.5), values, width, yerr=err, capsize=3, label=task)
-    ax.set_xticks(x, labels)
+    rows = payload["rows"]
+    X.grouped_bars(
+        ax,
+        [f"{r['arm']}\ns{r['seed']}" for r in rows],
+        {task: [r[task]["success"] for r in rows] for task in MANIPULATION},
+        {task: [tuple(r[task]["ci95"]) for r in rows] for task in MANIPULATION},
+    )
     ax.set_ylim(0, 1)
     ax.set_ylabel("π_R success, human design (95 % CI)")
-    ax.legend(fontsize=8)
     fig.savefig(results / f"{name}.png", dpi=110, bbox_inches="tight")
 
 
