@@ -1,6 +1,6 @@
 """``magic run``: the whole pipeline — collection → PRISM training → morphology search → report.
 
-``--config quick`` (the default) runs on a 2-core CPU in minutes, ``--config small`` in about an hour;
+``--config quick`` (the default) runs on a 2-core CPU in minutes, ``--config small`` in an estimated 40 min;
 ``--config paper`` is the paper's scale (for a GPU and a Ray cluster), ``paper-faithful`` the same with
 the paper's PRISM (``--rotation-action delta --perturb-frames 0`` does that for any preset);
 ``--config FILE`` reads a JSON file of fields. Any field can be
@@ -120,7 +120,8 @@ _PAPER_SCALE = RunConfig(
 #: scale with the paper's PRISM (row 0 of the results' tables).
 PRESETS: dict[str, RunConfig] = {
     "quick": RunConfig(),
-    # about an hour here: the scale at which π_R met its reach targets (docs/results.md)
+    # the scale at which π_R met its reach targets (docs/results.md); not yet run end to end here:
+    # ~40 min estimated from its stages at that scale (collect 6, perturb 3, train 17, search ~10)
     "small": RunConfig(
         out=Path("runs/small"),
         episodes=5000,
