@@ -26,6 +26,7 @@ Writes docs/results/onboard_manip.{md,json,png} (under ``--runs`` when given). I
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import time
 from pathlib import Path
@@ -39,8 +40,7 @@ from morphgym import TASKS, Morphology
 from optimize import experiments as X
 from optimize.evaluate import HELD_OUT_SEED, evaluate, wilson_interval
 from optimize.run import RunConfig, _Timer, collect_stage
-from prism import PRISMConfig, PrismDataset, Trainer, load_policy
-from prism.trainer import resumed_config
+from prism import PRISMConfig, PrismDataset
 
 NAME = "onboard_manip"
 MANIPULATION = TASKS[1:]
@@ -141,21 +141,6 @@ def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
     )
 
 
-def train(cfg: PRISMConfig, folders: list[Path]) -> float:
-    """Trains (or resumes) the run in ``cfg.out`` on ``folders`` (images held in memory: at these
-    sizes reading them from HDF5 halves the training speed); returns its training wall [s]."""
-    done = False
-    if (cfg.out / "checkpoint.pt").exists():
-        saved = load_policy(cfg.out)
-        resumed_config(saved.config, cfg)  # a run of another configuration is an error, not reused
-        done = saved.step >= cfg.steps
-    if not done:
-        print(f"onboard manipulation: training {cfg.out} ({cfg.steps} steps)", flush=True)
-        Trainer(cfg).fit(PrismDataset(folders, cache_images=True))
-    records = [json.loads(x) for x in (cfg.out / "metrics.jsonl").read_text().splitlines()]
-    return max(r.get("time_s", 0.0) for r in records)
-
-
 def scored(run: Path, task: str, mode: str, args: Args, scale: Scale) -> dict[str, Any]:
     """``evaluate`` of ``run`` on the human design, kept in ``run/evals/`` for its checkpoint."""
     stat = (run / "checkpoint.pt").stat()
@@ -198,7 +183,12 @@ def main(args: Args) -> dict[str, Any]:
         folders, collect_s = data_folders(arm, root, scale, args.workers)
         for seed in args.seeds:
             cfg = arm_config(arm, scale, seed, root / f"{arm}-s{seed}")
-            train_s = train(cfg, folders)
+            # images held in memory: at these sizes reading them from HDF5 halves the speed
+            train_s = X.train_or_resume(
+                cfg,
+                functools.partial(PrismDataset, folders, cache_images=True),
+                "onboard manipulation",
+            )
             t_eval = time.perf_counter()
             row: dict[str, Any] = {
                 "arm": arm,

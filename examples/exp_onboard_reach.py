@@ -28,6 +28,7 @@ when it ran, else of the first arm.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import time
 from pathlib import Path
@@ -43,9 +44,8 @@ from morphgym.dataset import read_shard_attrs, shard_paths
 from morphgym.perturb import PerturbConfig, perturb
 from optimize.dagger import DaggerConfig, dagger
 from optimize.evaluate import HELD_OUT_SEED, EvalResult, evaluate, wilson_interval
-from optimize.experiments import fmt_design, random_designs
-from prism import PRISMConfig, PrismDataset, Trainer, load_policy
-from prism.trainer import resumed_config
+from optimize.experiments import fmt_design, random_designs, train_or_resume
+from prism import PRISMConfig, PrismDataset, load_policy
 
 NAME = "onboard_reach"
 
@@ -221,20 +221,6 @@ def dagger_rounds(arm: str, start: Path, data: Path, workers: int) -> tuple[Path
     return policies[-1], cost
 
 
-def train(cfg: PRISMConfig, dataset: PrismDataset) -> float:
-    """Trains (or resumes) the run in ``cfg.out``; returns its training wall time [s]."""
-    done = False
-    if (cfg.out / "checkpoint.pt").exists():
-        saved = load_policy(cfg.out)
-        resumed_config(saved.config, cfg)  # a run of another configuration is an error, not reused
-        done = saved.step >= cfg.steps
-    if not done:
-        print(f"onboard reach: training {cfg.out} ({cfg.steps} steps)", flush=True)
-        Trainer(cfg).fit(dataset)
-    records = [json.loads(x) for x in (cfg.out / "metrics.jsonl").read_text().splitlines()]
-    return max(r.get("time_s", 0.0) for r in records)
-
-
 def scored(run: Path, design: Morphology, mode: str, args: Args, scale: Scale) -> dict[str, Any]:
     """``evaluate`` of ``run`` on ``design``, kept in ``run/evals/`` for the checkpoint it scored."""
     stat = (run / "checkpoint.pt").stat()
@@ -309,7 +295,9 @@ def main(args: Args) -> dict[str, Any]:
             datasets[tuple(sources)] = PrismDataset(sources, cache_images=scale.episodes <= 2000)
         for seed in args.seeds:
             cfg = arm_config(arm, scale, seed, root / f"{arm}-s{seed}")
-            train_s = train(cfg, datasets[tuple(sources)])
+            train_s = train_or_resume(
+                cfg, functools.partial(datasets.get, tuple(sources)), "onboard reach"
+            )
             policy = cfg.out
             if "dagger" in ARMS[arm]:
                 policy, dagger_s = dagger_rounds(arm, cfg.out, data, args.workers)
@@ -375,8 +363,6 @@ def episode_strip(policy: Path, seed: int, image_size: int, path: Path, every: i
     pairs in two rows (``path``, PNG): where the hand goes when the policy fails."""
     import gymnasium as gym
     import imageio.v2 as imageio
-
-    from prism import load_policy
 
     policy_ = load_policy(policy)
     env = gym.make(

@@ -16,7 +16,7 @@ import argparse
 import dataclasses
 import json
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -196,6 +196,25 @@ def _run_config(scale: Scale, out: Path, tasks: tuple[str, ...], **fields: Any) 
         parallel=scale.workers,
         **(PRISM_CONFIGS[PRISM] | fields),
     )
+
+
+def train_or_resume(cfg: Any, dataset: Callable[[], Any], who: str) -> float:
+    """Trains (or resumes) the PRISM run ``cfg`` (a ``PRISMConfig``) on ``dataset()``, which is made
+    only when there is training to do; a finished run of another configuration is an error, never
+    reused. Returns the run's training wall [s] as its ``metrics.jsonl`` recorded it."""
+    from prism import Trainer, load_policy
+    from prism.trainer import resumed_config
+
+    done = False
+    if (cfg.out / "checkpoint.pt").exists():
+        saved = load_policy(cfg.out)
+        resumed_config(saved.config, cfg)
+        done = saved.step >= cfg.steps
+    if not done:
+        print(f"{who}: training {cfg.out} ({cfg.steps} steps)", flush=True)
+        Trainer(cfg).fit(dataset())
+    records = [json.loads(x) for x in (cfg.out / "metrics.jsonl").read_text().splitlines()]
+    return max(r.get("time_s", 0.0) for r in records)
 
 
 def search_designs(
