@@ -227,25 +227,41 @@ class MorphEnv(gym.Env):
         assert best is not None  # C.ARM_SEED_BENDS is not empty
         self.set_arm(best)
 
-    def perturb_arm(self, rng: np.random.Generator, noise: float, tries: int = 50) -> None:
+    def perturb_arm(
+        self,
+        rng: np.random.Generator,
+        noise: float,
+        tries: int = 50,
+        min_height: float = 0.05,
+        holding: bool = False,
+    ) -> None:
         """Adds uniform joint noise (±``noise`` [rad]) to the arm, redrawn until the arm touches
-        nothing and the ee is above the table; keeps the unperturbed arm if no draw qualifies."""
+        nothing and the ee is ``min_height`` [m] above the table; keeps the unperturbed arm if no
+        draw qualifies. ``holding``: the cube moves with the hand (:meth:`hold_object`) and its
+        contacts with the fingers are allowed."""
         start = self.data.qpos[self.scene.arm_qpos].copy()
         lo, hi = self.controller.arm_lower, self.controller.arm_upper
         for _ in range(tries):
             self.set_arm(np.clip(start + rng.uniform(-noise, noise, size=7), lo, hi))
             self.forward()
-            if self.scene.ee_pos(self.data)[2] > C.TABLE_HEIGHT + 0.05 and not self._arm_touches():
+            if holding:
+                self.hold_object()
+                self.forward()
+            high = self.scene.ee_pos(self.data)[2] > C.TABLE_HEIGHT + min_height
+            if high and not self._arm_touches(allow_object=holding):
                 return
         self.set_arm(start)
+        if holding:
+            self.hold_object()
 
-    def _arm_touches(self) -> bool:
+    def _arm_touches(self, allow_object: bool = False) -> bool:
         arm = self.scene.arm_bodies
+        allowed = {self.scene.object_body} if allow_object else set()
         assert self.model is not None  # set by _load in __init__
         for i in range(self.data.ncon):
             b1 = self.model.geom_bodyid[self.data.contact.geom1[i]]
             b2 = self.model.geom_bodyid[self.data.contact.geom2[i]]
-            if b1 in arm or b2 in arm:
+            if (b1 in arm and b2 not in allowed) or (b2 in arm and b1 not in allowed):
                 return True
         return False
 

@@ -14,8 +14,14 @@ what an image encoder needs to read the hand's pose on new episodes. Beyond the 
 Each shard of the source dataset gives one shard of the same name in ``out`` (written atomically);
 a rerun skips the shards on disk. Its episodes have ``source = "expert-perturbed"`` (one episode of
 ``frames`` unrelated steps per demonstration, same seed and design) and are kept by the PRISM reader
-like relabelled rollouts. Reach only: in the manipulation tasks the object is in the hand or on the
-table, and moving the arm without simulating would leave it floating.
+like relabelled rollouts.
+
+The manipulation tasks (beyond the reach pass): the frames are drawn only from the phases in which a
+moved arm leaves a state the simulator could hold (``PHASES``): pick's approach and descent (the cube
+lies untouched on the table), place's carry (the cube moves with the closed hand) and close's way to
+the door (rise, over the door, down in front of it). The expert's active waypoint at each recorded
+step is found by replaying its plan on the recorded states (no simulation), and the label is its
+action towards that waypoint from the moved arm.
 """
 
 from __future__ import annotations
@@ -38,14 +44,24 @@ from morphgym.errors import EnvConfigError
 from morphgym.morphology import Morphology
 
 SOURCE = SOURCES[3]  # "expert-perturbed"
-TASK = "reach"
+#: The expert waypoints (indices into its plan) during which a frame may be perturbed: the arm
+#: touches nothing it would move (reach, pick, close) or carries the cube with it (place).
+PHASES: dict[str, tuple[int, ...]] = {
+    "reach": (0,),  # goal
+    "pick": (0, 1),  # approach, descend
+    "place": (0,),  # carry
+    "close": (0, 1, 2),  # rise, over-door, descend
+}
+HOLDING = frozenset({"place"})  # tasks whose perturbed hand carries the cube
+#: Lowest ee above the table for a perturbed frame [m]: pick's grasp point sits ~2 cm above it.
+MIN_HEIGHT = {"reach": 0.05, "pick": 0.01, "place": 0.05, "close": 0.05}
 
 
 @dataclasses.dataclass(frozen=True)
 class PerturbConfig:
-    """Expert-labelled frames near each demonstration of a reach dataset (docs/collection.md)."""
+    """Expert-labelled frames near each demonstration of a dataset (docs/collection.md)."""
 
-    data: Annotated[Path, tyro.conf.arg(help="the expert reach dataset folder (magic collect)")]
+    data: Annotated[Path, tyro.conf.arg(help="an expert dataset folder (magic collect)")]
     out: Annotated[Path, tyro.conf.arg(help="folder of the perturbed shards")]
     frames: Annotated[int, tyro.conf.arg(help="perturbed states per demonstration")] = 32
     joints: Annotated[
@@ -77,42 +93,93 @@ class PerturbConfig:
 _WORKER: dict[str, Any] = {}
 
 
-def _env(image_size: int) -> tuple[Any, Any]:
+def _env(task: str, image_size: int) -> tuple[Any, Any]:
     import gymnasium as gym
 
     from morphgym.experts import make_expert
     from morphgym.registration import ENV_IDS
 
-    if _WORKER.get("size") != image_size:
-        env = gym.make(ENV_IDS[TASK], morph=None, image_size=image_size)
-        _WORKER.update(size=image_size, env=env, expert=make_expert(env))
+    if _WORKER.get("key") != (task, image_size):
+        if "env" in _WORKER:
+            _WORKER["env"].close()
+        env = gym.make(ENV_IDS[task], morph=None, image_size=image_size)
+        _WORKER.update(key=(task, image_size), env=env, expert=make_expert(env))
     return _WORKER["env"], _WORKER["expert"]
+
+
+def _reset_as_recorded(u: Any, group: h5py.Group, morph: Morphology) -> None:
+    """Resets ``u`` to the recorded episode's start: by its seed, drawing the design as a
+    random-design collection did when that gives the recorded one, else with the design given."""
+    seed = int(group.attrs["seed"])
+    u.reset(seed=seed, options={"morph": "random"})
+    if not np.allclose(u.morph.to_array(), morph.to_array()):
+        u.reset(seed=seed, options={"morph": morph})
+    if not np.allclose(u.data.qpos, group["qpos"][0], atol=1e-6):
+        raise EnvConfigError(
+            f"episode seed {seed} does not reset to its recorded start (largest gap "
+            f"{np.abs(u.data.qpos - group['qpos'][0]).max():.2g}): recollect the dataset with "
+            "this code"
+        )
+
+
+def _active_waypoints(u: Any, expert: Any, qpos: np.ndarray) -> np.ndarray:
+    """The expert's active waypoint at each recorded step, replayed on the recorded states."""
+    active = []
+    for q in qpos:
+        u.data.qpos[:] = q
+        u.forward()
+        expert.act()
+        active.append(expert._k)
+    return np.array(active)
 
 
 def perturbed_episode(
     env: Any, expert: Any, group: h5py.Group, frames: int, joints: float, rng: np.random.Generator
 ) -> Episode:
-    """``frames`` expert-labelled states near the recorded episode ``group`` of a reach shard."""
+    """``frames`` expert-labelled states near the recorded episode ``group`` of a shard."""
     from morphgym.mjcf import mjcf_sha1
 
     u = env.unwrapped
+    task = u.task_name
     morph = Morphology.from_any(np.asarray(group.attrs["morph"], dtype=float).tolist())
     qpos, goal = group["qpos"][:], group["obs/goal"][0]
-    u.reset(seed=int(group.attrs["seed"]), options={"morph": morph})
-    u.task.goal_pose = goal.astype(np.float64)
-    u.data.mocap_pos[u.scene.goal_mocap] = goal[:3]
-    expert.reset()
-    episode = Episode(TASK, int(group.attrs["seed"]), morph.to_array(), mjcf_sha1(morph, TASK))
+    if task == "reach":
+        u.reset(seed=int(group.attrs["seed"]), options={"morph": morph})
+        u.task.goal_pose = goal.astype(np.float64)
+        u.data.mocap_pos[u.scene.goal_mocap] = goal[:3]
+        expert.reset()
+        steps, active = np.arange(len(qpos)), np.zeros(len(qpos), dtype=int)
+    else:
+        _reset_as_recorded(u, group, morph)
+        expert.reset()
+        active = _active_waypoints(u, expert, qpos)
+        steps = np.flatnonzero(np.isin(active, PHASES[task]))
+        if not len(steps):
+            raise EnvConfigError(f"episode seed {group.attrs['seed']}: no step in {PHASES[task]}")
+    episode = Episode(task, int(group.attrs["seed"]), morph.to_array(), mjcf_sha1(morph, task))
     episode.source, episode.success = SOURCE, True
-    for t in rng.integers(0, len(qpos), size=frames):
+    for t in steps[rng.integers(0, len(steps), size=frames)]:
         u.data.qpos[:] = qpos[t]
         u.data.qvel[:] = 0.0
         u.set_arm(qpos[t][u.scene.arm_qpos])
-        u.perturb_arm(rng, joints * rng.uniform(0.05, 1.0))  # near and far from the path
+        u.perturb_arm(  # near and far from the path
+            rng, joints * rng.uniform(0.05, 1.0), min_height=MIN_HEIGHT[task],
+            holding=task in HOLDING,
+        )  # fmt: skip
         u.forward()
         u.controller.reset(u.data)
+        expert._k = int(active[t])
         episode.add(u.observe(), expert.label(), u.data.qpos, u.data.qvel)
     return episode
+
+
+def _task_of(env_id: str) -> str:
+    from morphgym.task_table import TASK_TABLE
+
+    for spec in TASK_TABLE:
+        if spec.env_id == env_id:
+            return spec.name
+    raise EnvConfigError(f"env id {env_id!r} is none of the tasks {[s.env_id for s in TASK_TABLE]}")
 
 
 def perturb_shard(cfg_key: dict[str, Any], source: str, out: str) -> dict[str, Any]:
@@ -120,14 +187,15 @@ def perturb_shard(cfg_key: dict[str, Any], source: str, out: str) -> dict[str, A
     t0 = time.perf_counter()
     attrs = read_shard_attrs(Path(source))
     image_size = int(attrs["image_size"])
-    env, expert = _env(image_size)
+    task = _task_of(str(attrs["env_id"]))
+    env, expert = _env(task, image_size)
     episodes = []
     with h5py.File(source, "r") as f:
         names = sorted(f["data"], key=lambda name: int(name.split("_")[1]))
         for name in names:
             group = f["data"][name]
-            if str(group.attrs.get("task", TASK)) != TASK:
-                raise EnvConfigError(f"{source}: episode {name} is not a reach episode")
+            if str(group.attrs.get("task", task)) != task:
+                raise EnvConfigError(f"{source}: episode {name} is not a {task} episode")
             rng = np.random.default_rng([cfg_key["seed"], int(group.attrs["seed"]), 0x9E27])
             episodes.append(
                 perturbed_episode(env, expert, group, cfg_key["frames"], cfg_key["joints"], rng)
@@ -143,9 +211,7 @@ def perturb(cfg: PerturbConfig) -> dict[str, Any]:
     sources = shard_paths(cfg.data)
     if not sources:
         raise EnvConfigError(f"no shard-*.hdf5 in {str(cfg.data)!r}: collect a dataset first")
-    task = read_shard_attrs(sources[0]).get("env_id", "")
-    if "Reach" not in str(task):
-        raise EnvConfigError(f"{str(cfg.data)!r} holds {task!r}; magic perturb needs reach")
+    _task_of(str(read_shard_attrs(sources[0]).get("env_id", "")))  # one of the four tasks
     cfg.out.mkdir(parents=True, exist_ok=True)
     meta = cfg.out / "perturb.json"
     if meta.exists() and json.loads(meta.read_text())["config"] != cfg.key():

@@ -39,7 +39,7 @@ from matplotlib.figure import Figure
 from morphgym import TASKS, Morphology
 from optimize import experiments as X
 from optimize.evaluate import HELD_OUT_SEED, evaluate, wilson_interval
-from optimize.run import RunConfig, _Timer, collect_stage
+from optimize.run import RunConfig, _Timer, collect_stage, perturbed_tasks
 from prism import PRISMConfig, PrismDataset
 
 NAME = "onboard_manip"
@@ -76,6 +76,18 @@ ARMS: dict[str, dict[str, Any]] = {
     "perturb-32-target": {"rotation_action": "target", "perturb_frames": 32},
     "target-3x": {"rotation_action": "target", "steps_factor": 3},
     "perturb-32-target-3x": {"rotation_action": "target", "perturb_frames": 32, "steps_factor": 3},
+    # perturbed frames in every task's pre-contact phases (morphgym.perturb.PHASES)
+    "perturb-all-target": {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": TASKS,
+    },
+    "perturb-all-target-3x": {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": TASKS,
+        "steps_factor": 3,
+    },
 }
 #: The configuration the project runs (magic run's quick preset on these four tasks).
 DEFAULT_ARM = "perturb-32-target"
@@ -117,6 +129,7 @@ def data_folders(arm: str, root: Path, scale: Scale, workers: int) -> tuple[list
         image_size=scale.image_size,
         workers=workers,
         perturb_frames=ARMS[arm].get("perturb_frames", 0),
+        perturb_tasks=ARMS[arm].get("perturb_tasks", ("reach",)),
     )
     log: dict[str, Any] = {}
     folders = collect_stage(cfg, _Timer(log))
@@ -124,7 +137,7 @@ def data_folders(arm: str, root: Path, scale: Scale, workers: int) -> tuple[list
     saved = json.loads(walls.read_text()) if walls.exists() else {}
     saved |= {stage: row["wall_s"] for stage, row in log.items()}
     walls.write_text(json.dumps(saved, indent=1))
-    stages = [f"collect/{t}" for t in TASKS] + (["perturb/reach"] if len(folders) > 4 else [])
+    stages = [f"collect/{t}" for t in TASKS] + [f"perturb/{t}" for t in perturbed_tasks(cfg)]
     return folders, sum(saved.get(s, 0.0) for s in stages)
 
 

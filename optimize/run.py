@@ -47,10 +47,14 @@ class RunConfig:
     perturb_frames: Annotated[
         int,
         tyro.conf.arg(
-            help="expert-labelled states near each reach demonstration (magic perturb; beyond the "
-            "paper, docs/collection.md); 0 = none, as the paper"
+            help="expert-labelled states near each demonstration of the perturb tasks (magic "
+            "perturb; beyond the paper, docs/collection.md); 0 = none, as the paper"
         ),
     ] = 32
+    perturb_tasks: Annotated[
+        tuple[str, ...],
+        tyro.conf.arg(help="tasks whose demonstrations get perturbed frames (of --tasks)"),
+    ] = ("reach",)
     image_size: Annotated[int, tyro.conf.arg(help="onboard image side [px] (paper: 150)")] = 64
     workers: Annotated[int, tyro.conf.arg(help="collection workers")] = 2
     backend: Annotated[Literal["process", "ray"], tyro.conf.arg(help="collection backend")] = (
@@ -93,6 +97,8 @@ class RunConfig:
             raise RunError(f"tasks {list(self.tasks)} must be a non-empty subset of {list(TASKS)}")
         if self.perturb_frames < 0:
             raise RunError(f"perturb_frames must be >= 0, got {self.perturb_frames}")
+        if any(t not in TASKS for t in self.perturb_tasks):
+            raise RunError(f"perturb_tasks {list(self.perturb_tasks)} must be a subset of {TASKS}")
 
 
 #: The paper's scale: 500k trajectories over the four sub-tasks, 150² images, 1000 designs, 50 at
@@ -215,27 +221,22 @@ def collect_stage(cfg: RunConfig, timer: _Timer) -> list[Path]:
             episodes=summary["episodes"],
             steps_per_s=round(summary["steps_per_s"]),
         )
-    if perturbed_folder(cfg) is not None:
-        folders.append(perturb_stage(cfg, cfg.out / "data" / "reach", timer))
+    for task in perturbed_tasks(cfg):
+        folders.append(perturb_stage(cfg, task, timer))
     return folders
 
 
-def perturbed_folder(cfg: RunConfig) -> Path | None:
-    """Where the perturbed reach frames go, or None when the run makes none."""
-    return (
-        cfg.out / "data" / "reach-perturbed"
-        if "reach" in cfg.tasks and cfg.perturb_frames
-        else None
-    )
+def perturbed_tasks(cfg: RunConfig) -> list[str]:
+    """The tasks of the run that get perturbed frames (in ``data/<task>-perturbed``)."""
+    return [t for t in cfg.tasks if t in cfg.perturb_tasks] if cfg.perturb_frames else []
 
 
-def perturb_stage(cfg: RunConfig, data: Path, timer: _Timer) -> Path:
-    """Expert-labelled states near the reach demonstrations (``magic perturb``); resumes."""
+def perturb_stage(cfg: RunConfig, task: str, timer: _Timer) -> Path:
+    """Expert-labelled states near the task's demonstrations (``magic perturb``); resumes."""
     from morphgym.dataset import shard_paths
     from morphgym.perturb import PerturbConfig, perturb
 
-    out = perturbed_folder(cfg)
-    assert out is not None  # called only when the run makes perturbed frames
+    data, out = cfg.out / "data" / task, cfg.out / "data" / f"{task}-perturbed"
     pcfg = PerturbConfig(
         data=data, out=out, frames=cfg.perturb_frames, seed=cfg.seed, workers=cfg.workers
     )
@@ -243,11 +244,11 @@ def perturb_stage(cfg: RunConfig, data: Path, timer: _Timer) -> Path:
     if meta.exists():
         done = json.loads(meta.read_text())
         if done["config"] == pcfg.key() and done["shards"] == len(shard_paths(data)):
-            print(f"run: perturb reach: {done['frames']} frames already in {out}, skipping")
+            print(f"run: perturb {task}: {done['frames']} frames already in {out}, skipping")
             return out
     t0 = time.perf_counter()
     summary = perturb(pcfg)
-    timer("perturb/reach", time.perf_counter() - t0, frames=summary.get("frames"))
+    timer(f"perturb/{task}", time.perf_counter() - t0, frames=summary.get("frames"))
     return out
 
 
@@ -329,7 +330,7 @@ def run(
         collect_stage(cfg, timer)
         if "collect" in stages
         else [cfg.out / "data" / t for t in cfg.tasks]
-        + [f for f in [perturbed_folder(cfg)] if f is not None]
+        + [cfg.out / "data" / f"{t}-perturbed" for t in perturbed_tasks(cfg)]
     )
     policy = train_stage(cfg, folders, timer) if "train" in stages else cfg.out / "policy"
     search_dir = search_stage(cfg, policy, timer) if "search" in stages else cfg.out / "search"

@@ -1,4 +1,4 @@
-"""magic perturb: expert-labelled states near the demonstrations (reach), resumable and checked."""
+"""magic perturb: expert-labelled states near the demonstrations, resumable and checked."""
 
 import json
 
@@ -36,6 +36,9 @@ def episodes(folder):
                         "attrs": dict(g.attrs),
                         "actions": g["actions"][:],
                         "ee": g["obs/privileged/ee"][:, :3],
+                        "object": g["obs/privileged/object"][:],
+                        "contact": g["obs/privileged/contact"][:],
+                        "cabinet": g["obs/privileged/cabinet"][:],
                         "goal": g["obs/goal"][:],
                         "image": g["obs/image"][:],
                         "qpos": g["qpos"][:],
@@ -101,5 +104,38 @@ def test_bad_input_is_refused(reach_data, tmp_path):
         perturb(PerturbConfig(data=tmp_path / "empty", out=tmp_path / "p"))
     pick = tmp_path / "pick"
     collect(CollectConfig(task="pick", episodes=1, morph="human", out=pick, image_size=SIZE))
-    with pytest.raises(EnvConfigError, match="needs reach"):
+    with h5py.File(shard_paths(pick)[0], "r+") as f:  # a shard this code did not record
+        f["data/demo_0/qpos"][0, 0] += 0.1
+    with pytest.raises(EnvConfigError, match="recorded start"):
         perturb(PerturbConfig(data=pick, out=tmp_path / "p"))
+
+
+@pytest.mark.parametrize("task", ["pick", "place", "close"])
+def test_manipulation_frames_leave_the_scene_as_it_was(task, tmp_path):
+    """Frames come from the phases before contact; the cube, the doors and the grasp stay as
+    recorded, and the label heads for the expert's waypoint of that phase."""
+    data, out = tmp_path / task, tmp_path / f"{task}-perturbed"
+    collect(CollectConfig(task=task, episodes=2, morph="random", out=data, image_size=SIZE))
+    perturb(PerturbConfig(data=data, out=out, frames=8, joints=0.3))
+    for demo, ep in zip(episodes(data), episodes(out), strict=True):
+        assert ep["attrs"]["source"] == "expert-perturbed" and len(ep["actions"]) == 8
+        gaps = np.abs(ep["qpos"][:, None] - demo["qpos"][None]).max(axis=-1)
+        assert (gaps.min(axis=1) > 1e-3).mean() >= 0.5  # most frames moved the arm
+        # the doors as at the recorded step the frame was drawn from
+        door_gap = np.abs(ep["cabinet"][:, None] - demo["cabinet"][None]).max(axis=-1)
+        assert door_gap.min(axis=1).max() < 1e-6
+        fingers = ep["actions"][:, 7]
+        if task == "pick":  # fingers open above the untouched cube, heading for it
+            start = np.repeat(demo["object"][:1], 8, axis=0)
+            np.testing.assert_allclose(ep["object"], start, atol=1e-4)  # it settles, untouched
+            assert np.all(fingers == 1.0) and not ep["contact"][:, 0].any()
+            offset = ep["object"][:, :2] - ep["ee"][:, :2]
+            step = ep["actions"][:, :2]
+            norms = np.linalg.norm(step, axis=1) * np.linalg.norm(offset, axis=1)
+            far = np.linalg.norm(offset, axis=1) > 0.01
+            assert np.all(((step * offset).sum(1) / norms)[far] > 0.99)
+        if task == "place":  # the closed hand carries the cube
+            assert np.all(fingers == 0.0) and ep["contact"][:, 0].all()
+            np.testing.assert_allclose(ep["object"][:, :3], ep["ee"], atol=0.02)
+        if task == "close":  # the door is where the demonstration left it, the hand off it
+            assert np.all(fingers == 0.0) and not ep["contact"][:, 0].any()

@@ -66,4 +66,6 @@ def test_run_prints_a_config_error_as_one_line(tmp_path, capsys):
     assert "perturb_frames must be >= 0, got -1" in capsys.readouterr().err
     with pytest.raises(OptimizeError, match="non-empty subset"):
         RunConfig(tasks=())
+    with pytest.raises(RunError, match=r"perturb_tasks \['lift'\] must be a subset"):
+        RunConfig(perturb_tasks=("lift",))
     assert issubclass(RunError, OptimizeError)
