@@ -38,7 +38,7 @@ from matplotlib.figure import Figure
 
 from morphgym import TASKS, Morphology
 from optimize import experiments as X
-from optimize.evaluate import HELD_OUT_SEED, evaluate, wilson_interval
+from optimize.evaluate import HELD_OUT_SEED, EvalConfig, evaluate, wilson_interval
 from optimize.run import RunConfig, _Timer, collect_stage, perturbed_tasks
 from prism import PRISMConfig, PrismDataset
 
@@ -161,16 +161,14 @@ def scored(run: Path, task: str, mode: str, args: Args, scale: Scale) -> dict[st
     cache = run / "evals" / f"human_{task}_{mode}_{scale.eval_episodes}_{args.eval_seed}.json"
     if cache.exists() and json.loads(cache.read_text())["checkpoint"] == stamp:
         return json.loads(cache.read_text())["result"]
-    result = evaluate(
-        str(run),
-        Morphology.human(),
-        task,
-        scale.eval_episodes,
-        args.eval_seed,
+    config = EvalConfig(
         mode=mode,  # type: ignore[arg-type]
+        episodes=scale.eval_episodes,
+        seed=args.eval_seed,
         workers=args.workers,
         image_size=scale.image_size,
     )
+    result = evaluate(str(run), Morphology.human(), task, config=config)
     lo, hi = result.interval
     out = {
         "success": result.success_rate,

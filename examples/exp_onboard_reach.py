@@ -43,7 +43,7 @@ from morphgym.collect import CollectConfig, collect
 from morphgym.dataset import read_shard_attrs, shard_paths
 from morphgym.perturb import PerturbConfig, perturb
 from optimize.dagger import DaggerConfig, dagger
-from optimize.evaluate import HELD_OUT_SEED, EvalResult, evaluate, wilson_interval
+from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, evaluate, wilson_interval
 from optimize.experiments import fmt_design, random_designs, train_or_resume
 from prism import PRISMConfig, PrismDataset, load_policy
 
@@ -233,16 +233,14 @@ def scored(run: Path, design: Morphology, mode: str, args: Args, scale: Scale) -
     cache = run / "evals" / f"{key}_{mode}_{scale.eval_episodes}_{args.eval_seed}.json"
     if cache.exists() and json.loads(cache.read_text())["checkpoint"] == stamp:
         return json.loads(cache.read_text())["result"]
-    result: EvalResult = evaluate(
-        str(run),
-        design,
-        "reach",
-        scale.eval_episodes,
-        args.eval_seed,
+    config = EvalConfig(
         mode=mode,  # type: ignore[arg-type]
+        episodes=scale.eval_episodes,
+        seed=args.eval_seed,
         workers=args.workers,
         image_size=scale.image_size,
     )
+    result: EvalResult = evaluate(str(run), design, "reach", config=config)
     out = result.to_dict()
     cache.parent.mkdir(exist_ok=True)
     cache.with_suffix(".tmp").write_text(json.dumps({"checkpoint": stamp, "result": out}))

@@ -22,6 +22,7 @@ if TYPE_CHECKING:
     from optimize.evaluate import (
         HELD_OUT_SEED,
         PAPER_EPISODES,
+        EvalConfig,
         EvalResult,
         EvaluationError,
         evaluate,
@@ -35,6 +36,7 @@ if TYPE_CHECKING:
 _EXPORTS: dict[str, str] = {
     "HELD_OUT_SEED": "optimize.evaluate",
     "PAPER_EPISODES": "optimize.evaluate",
+    "EvalConfig": "optimize.evaluate",
     "EvalResult": "optimize.evaluate",
     "EvaluationError": "optimize.evaluate",
     "evaluate": "optimize.evaluate",
@@ -59,6 +61,7 @@ __all__ = [
     "PAPER_EPISODES",
     "DaggerConfig",
     "DaggerError",
+    "EvalConfig",
     "EvalResult",
     "EvaluationError",
     "OptimizeError",

@@ -178,28 +178,14 @@ def _stack(observations: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def evaluate(
-    policy: str | None,
-    morph: MorphLike | None,
-    task: str,
-    episodes: int | None = None,
-    seed: int = 0,
-    mode: Mode = "onboard",
-    workers: int = 1,
-    envs_per_worker: int = 8,
-    image_size: int = 150,
-    backend: Backend = "process",
-    precision: Precision = "float32",
-) -> EvalResult:
-    """Success rate of ``policy`` (a run folder or checkpoint) on design ``morph`` for ``task``.
+@dataclasses.dataclass(frozen=True)
+class EvalConfig:
+    """How :func:`evaluate` scores a design: which branch, on which seeded episodes, with what.
 
-    Args:
-        policy: path of a PRISM run or checkpoint; ``None`` with ``mode="expert"``.
-        morph: the design (``None`` is the human design).
-        task: ``reach``, ``pick``, ``place`` or ``close``.
+    Attributes:
+        mode: ``onboard`` (π_R, camera), ``privileged`` (π_P) or ``expert`` (scripted, no policy).
         episodes: seeded episodes (default: the paper's 500 for reach, 200 otherwise).
         seed: first episode seed; episode k uses ``seed + k`` for every design.
-        mode: ``onboard`` (π_R, camera), ``privileged`` (π_P) or ``expert`` (scripted, no policy).
         workers: processes (or Ray tasks); each loads the policy once. Results do not depend on it.
         envs_per_worker: envs stepped together per worker (the policy's batch).
         image_size: onboard image side [px]; must match the policy's training data.
@@ -210,35 +196,83 @@ def evaluate(
             convolutions are ~2× faster on CPUs with native bfloat16 and change individual
             episodes, not the success rate beyond the noise (docs/prism.md, "Precision").
     """
+
+    mode: Mode = "onboard"
+    episodes: int | None = None
+    seed: int = 0
+    workers: int = 1
+    envs_per_worker: int = 8
+    image_size: int = 150
+    backend: Backend = "process"
+    precision: Precision = "float32"
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("onboard", "privileged", "expert"):
+            raise EvaluationError(f"mode {self.mode!r} is not 'onboard', 'privileged' or 'expert'")
+        if self.precision not in ("float32", "bfloat16"):
+            raise EvaluationError(f"precision {self.precision!r} is not 'float32' or 'bfloat16'")
+        if self.backend not in ("process", "ray"):
+            raise EvaluationError(f"backend {self.backend!r} is not 'process' or 'ray'")
+        counts = (1 if self.episodes is None else self.episodes, self.workers, self.envs_per_worker)
+        if min(counts) < 1:
+            raise EvaluationError(
+                "episodes, workers, envs_per_worker must be >= 1 (got "
+                f"{self.episodes}, {self.workers}, {self.envs_per_worker})"
+            )
+
+    def episodes_for(self, task: str) -> int:
+        """The episodes of ``task``: ``episodes``, or the paper's count when it is None."""
+        return PAPER_EPISODES[task] if self.episodes is None else int(self.episodes)
+
+
+EVAL_FIELDS = tuple(f.name for f in dataclasses.fields(EvalConfig))
+
+
+def evaluate(
+    policy: str | None,
+    morph: MorphLike | None,
+    task: str,
+    episodes: int | None = None,
+    seed: int | None = None,
+    *,
+    config: EvalConfig | None = None,
+    **fields: Any,
+) -> EvalResult:
+    """Success rate of ``policy`` (a run folder or checkpoint) on design ``morph`` for ``task``.
+
+    Args:
+        policy: path of a PRISM run or checkpoint; ``None`` with ``mode="expert"``.
+        morph: the design (``None`` is the human design).
+        task: ``reach``, ``pick``, ``place`` or ``close``.
+        episodes, seed: :class:`EvalConfig`'s, when given.
+        config: how to score it (:class:`EvalConfig`; its defaults when None).
+        **fields: other :class:`EvalConfig` fields that override ``config``'s, e.g.
+            ``evaluate(path, None, "reach", 64, mode="privileged", image_size=64)``.
+    """
+    fields |= {k: v for k, v in (("episodes", episodes), ("seed", seed)) if v is not None}
+    unknown = sorted(set(fields) - set(EVAL_FIELDS))
+    if unknown:
+        raise EvaluationError(f"unknown evaluate option(s) {unknown}; valid: {list(EVAL_FIELDS)}")
+    cfg = dataclasses.replace(config or EvalConfig(), **fields)
     if task not in morphgym.TASKS:
         raise EvaluationError(f"unknown task {task!r}; valid tasks are {list(morphgym.TASKS)}")
-    if mode not in ("onboard", "privileged", "expert"):
-        raise EvaluationError(f"mode {mode!r} is not 'onboard', 'privileged' or 'expert'")
-    if precision not in ("float32", "bfloat16"):
-        raise EvaluationError(f"precision {precision!r} is not 'float32' or 'bfloat16'")
-    if backend not in ("process", "ray"):
-        raise EvaluationError(f"backend {backend!r} is not 'process' or 'ray'")
-    if (policy is None) != (mode == "expert"):
+    if (policy is None) != (cfg.mode == "expert"):
         raise EvaluationError(
             "give a policy for modes 'onboard'/'privileged' and none for 'expert'"
         )
-    n = PAPER_EPISODES[task] if episodes is None else int(episodes)
-    if n < 1 or workers < 1 or envs_per_worker < 1:
-        raise EvaluationError(
-            f"episodes, workers, envs_per_worker must be >= 1 (got {n}, {workers}, {envs_per_worker})"
-        )
+    n, workers, mode = cfg.episodes_for(task), cfg.workers, cfg.mode
     design = tuple(
         Morphology.human().to_array() if morph is None else Morphology.from_any(morph).to_array()
     )
-    seeds = list(range(seed, seed + n))
+    seeds = list(range(cfg.seed, cfg.seed + n))
     path = None if policy is None else str(policy)
     args = (path, mode, design, task)
     calls = [
-        (*args, c, image_size, envs_per_worker, precision)
+        (*args, c, cfg.image_size, cfg.envs_per_worker, cfg.precision)
         for c in (seeds[i::workers] for i in range(workers))
         if c
     ]
-    if backend == "ray":
+    if cfg.backend == "ray":
         from optimize.ray_backend import map_tasks
 
         rows = [r for batch in map_tasks(_run_batch, calls) for r in batch]

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from morphgym import LINKS, Morphology
-from optimize.evaluate import HELD_OUT_SEED, evaluate
+from optimize.evaluate import HELD_OUT_SEED, EvalConfig, evaluate
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,6 +54,16 @@ class Scale:
     multitask_steps: int
     multitask_budget: int
     multitask_search_episodes: int
+
+    def eval_config(self, mode: str) -> EvalConfig:
+        """The final evaluations: ``eval_episodes`` held-out episodes from ``HELD_OUT_SEED``."""
+        return EvalConfig(
+            mode=mode,  # type: ignore[arg-type]
+            episodes=self.eval_episodes,
+            seed=HELD_OUT_SEED,
+            workers=self.workers,
+            image_size=self.image_size,
+        )
 
     @property
     def root(self) -> Path:
@@ -298,14 +308,7 @@ def success(
             if saved.get("checkpoint") == stamp:
                 return saved["result"]
     result = evaluate(
-        None if policy is None else str(policy),
-        design,
-        task,
-        episodes=scale.eval_episodes,
-        seed=HELD_OUT_SEED,
-        mode=mode,  # type: ignore[arg-type]
-        workers=scale.workers,
-        image_size=scale.image_size,
+        None if policy is None else str(policy), design, task, config=scale.eval_config(mode)
     )
     lo, hi = result.interval
     out = {"success": result.success_rate, "ci95": [lo, hi], "episodes": len(result.successes)}

@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 from morphgym import DELTA_RANGES, LINKS, TASKS, Morphology
 from optimize.errors import OptimizeError
-from optimize.evaluate import HELD_OUT_SEED, EvalResult, evaluate
+from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, evaluate
 from optimize.pruning import (
     Evaluator,
     Progress,
@@ -144,6 +144,19 @@ class SearchConfig:
         """Cumulative episodes per task after each rung (``(episodes,)`` without a pruner)."""
         return rung_schedule(self.pruner, self.episodes, self.min_resource, self.reduction_factor)
 
+    def eval_config(self) -> EvalConfig:
+        """How every design is scored: the objective's branch, from episode seed
+        ``HELD_OUT_SEED + seed``, with this search's workers, image size, backend and precision."""
+        return EvalConfig(
+            mode=self.objective,
+            seed=HELD_OUT_SEED + self.seed,
+            workers=self.workers,
+            envs_per_worker=self.envs_per_worker,
+            image_size=self.image_size,
+            backend=self.backend,
+            precision=self.precision,
+        )
+
 
 def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:
     """The seeded sampler ``name``.
@@ -245,14 +258,9 @@ def surrogate_episodes(
         None if cfg.policy is None else str(cfg.policy),
         morph,
         task,
-        episodes=episodes,
-        seed=HELD_OUT_SEED + cfg.seed + first,
-        mode=cfg.objective,
-        workers=cfg.workers,
-        envs_per_worker=cfg.envs_per_worker,
-        image_size=cfg.image_size,
-        backend=cfg.backend,
-        precision=cfg.precision,
+        episodes,
+        cfg.eval_config().seed + first,
+        config=cfg.eval_config(),
     )
 
 

@@ -12,7 +12,7 @@ import optuna
 import pytest
 
 from morphgym import DELTA_RANGES, LINKS, Morphology
-from optimize.evaluate import evaluate
+from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvaluationError, evaluate
 from optimize.search import SearchConfig, SearchError, open_study, search, study_storage
 
 TARGET = np.array([0.1, 0.2, 0.3, 0.0, -0.1, 0.1, 0.05])
@@ -73,6 +73,9 @@ def test_evaluator_is_paired_and_deterministic():
     )
     c = evaluate(None, Morphology(bicep=0.2), "reach", episodes=4, mode="expert", image_size=24)
     assert a == b and a.seeds == c.seeds == (0, 1, 2, 3)
+    # one EvalConfig is the same as its fields given one by one; a field given beside it wins
+    config = EvalConfig(mode="expert", episodes=4, image_size=24, envs_per_worker=2, seed=7)
+    assert evaluate(None, None, "reach", config=config, seed=0) == a
     lo, hi = a.interval
     assert lo <= a.success_rate <= hi and a.success_rate == 1.0
 
@@ -89,6 +92,17 @@ def test_bad_evaluator_arguments():
         evaluate("runs/any", None, "reach", precision="float16")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="envs_per_worker must be >= 1, got 0"):
         SearchConfig(objective="expert", envs_per_worker=0)
+    with pytest.raises(EvaluationError, match=r"unknown evaluate option\(s\) \['episode'\]"):
+        evaluate(None, None, "reach", mode="expert", episode=3)
+    with pytest.raises(EvaluationError, match=r"must be >= 1 \(got 0, 1, 8\)"):
+        EvalConfig(episodes=0)
+    with pytest.raises(EvaluationError, match="backend 'dask' is not"):
+        EvalConfig(backend="dask")  # type: ignore[arg-type]
+    # the search scores every design as its EvalConfig says: held-out seeds from seed 1e6 + seed
+    scfg = SearchConfig(objective="expert", seed=3, image_size=24, workers=2)
+    assert scfg.eval_config() == EvalConfig(
+        mode="expert", seed=HELD_OUT_SEED + 3, workers=2, image_size=24
+    )
 
 
 @pytest.mark.slow
