@@ -39,7 +39,7 @@ from matplotlib.figure import Figure
 from morphgym import TASKS, Morphology
 from optimize import experiments as X
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, evaluate, wilson_interval
-from optimize.run import RunConfig, _Timer, collect_stage, perturbed_tasks
+from optimize.run import RunConfig, StageTimer, collect_stage, perturbed_tasks
 from prism import PRISMConfig, PrismDataset
 
 NAME = "onboard_manip"
@@ -132,7 +132,7 @@ def data_folders(arm: str, root: Path, scale: Scale, workers: int) -> tuple[list
         perturb_tasks=ARMS[arm].get("perturb_tasks", ("reach",)),
     )
     log: dict[str, Any] = {}
-    folders = collect_stage(cfg, _Timer(log))
+    folders = collect_stage(cfg, StageTimer(log))
     walls = root / "data" / "walls.json"  # the first call's walls: a resumed call skips stages
     saved = json.loads(walls.read_text()) if walls.exists() else {}
     saved |= {stage: row["wall_s"] for stage, row in log.items()}

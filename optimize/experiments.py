@@ -268,7 +268,7 @@ def design_key(design: Morphology) -> str:
 
 def targeted_policy(scale: Scale, design: Morphology, episodes: int) -> Path:
     """π^T: PRISM trained on ``episodes`` reach demonstrations of ``design`` alone."""
-    from optimize.run import _Timer, collect_stage, train_stage
+    from optimize.run import StageTimer, collect_stage, train_stage
 
     cfg = _run_config(
         scale,
@@ -278,7 +278,7 @@ def targeted_policy(scale: Scale, design: Morphology, episodes: int) -> Path:
         train_steps=scale.target_steps,
         morph=json.dumps(design.to_dict()),
     )
-    timer = _Timer({})
+    timer = StageTimer({})
     folders = collect_stage(cfg, timer)
     return train_stage(cfg, folders, timer)
 

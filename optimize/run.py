@@ -172,8 +172,9 @@ def _split_config(argv: list[str]) -> tuple[RunConfig, list[str]]:
     return dataclasses.replace(PRESETS["quick"], **fields), rest
 
 
-class _Timer:
-    """Prints and records the wall time of each stage."""
+class StageTimer:
+    """Prints and records the wall time of each stage (in the ``log`` that becomes ``run.json``);
+    the experiment scripts time their stages with it too."""
 
     def __init__(self, log: dict[str, Any]) -> None:
         self.log = log
@@ -184,7 +185,7 @@ class _Timer:
         print(f"run: stage {stage} took {seconds:.0f} s" + (f" ({extra})" if extra else ""))
 
 
-def collect_stage(cfg: RunConfig, timer: _Timer) -> list[Path]:
+def collect_stage(cfg: RunConfig, timer: StageTimer) -> list[Path]:
     from morphgym.collect import CollectConfig, collect
 
     folders = []
@@ -231,7 +232,7 @@ def perturbed_tasks(cfg: RunConfig) -> list[str]:
     return [t for t in cfg.tasks if t in cfg.perturb_tasks] if cfg.perturb_frames else []
 
 
-def perturb_stage(cfg: RunConfig, task: str, timer: _Timer) -> Path:
+def perturb_stage(cfg: RunConfig, task: str, timer: StageTimer) -> Path:
     """Expert-labelled states near the task's demonstrations (``magic perturb``); resumes."""
     from morphgym.dataset import shard_paths
     from morphgym.perturb import PerturbConfig, perturb
@@ -252,7 +253,7 @@ def perturb_stage(cfg: RunConfig, task: str, timer: _Timer) -> Path:
     return out
 
 
-def train_stage(cfg: RunConfig, folders: list[Path], timer: _Timer) -> Path:
+def train_stage(cfg: RunConfig, folders: list[Path], timer: StageTimer) -> Path:
     from prism import ConfigError, ModelConfig, PRISMConfig, Trainer, load_policy
     from prism.trainer import resumed_config
 
@@ -284,7 +285,7 @@ def train_stage(cfg: RunConfig, folders: list[Path], timer: _Timer) -> Path:
     return run
 
 
-def search_stage(cfg: RunConfig, policy: Path, timer: _Timer) -> Path:
+def search_stage(cfg: RunConfig, policy: Path, timer: StageTimer) -> Path:
     from optimize.search import SearchConfig, search
 
     out = cfg.out / "search"
@@ -324,7 +325,7 @@ def run(
     log_path = cfg.out / "run.json"
     log: dict[str, Any] = json.loads(log_path.read_text()) if log_path.exists() else {}
     log["config"] = json.loads(json.dumps(dataclasses.asdict(cfg), default=str))
-    timer = _Timer(log)
+    timer = StageTimer(log)
     t0 = time.perf_counter()
     folders = (
         collect_stage(cfg, timer)
@@ -345,7 +346,7 @@ def run(
     return log
 
 
-def report_stage(cfg: RunConfig, search_dir: Path, timer: _Timer) -> None:
+def report_stage(cfg: RunConfig, search_dir: Path, timer: StageTimer) -> None:
     try:
         from optimize.report import ReportConfig, write_report
     except ImportError:
