@@ -24,12 +24,13 @@ from prism.errors import (
 from prism.losses import align_loss, alignment_distance, bc_loss, quaternion_angle
 from prism.model import MagicModel
 from prism.policy import Policy, load_policy
-from prism.schema import PRIVILEGED_KEYS, TASKS, flatten_privileged
+from prism.schema import PRIVILEGED_KEYS, PRIVILEGED_SIZES, TASKS, flatten_privileged
 from prism.stats import Statistics
 from prism.trainer import Trainer
 
 __all__ = [
     "PRIVILEGED_KEYS",
+    "PRIVILEGED_SIZES",
     "TASKS",
     "AugmentConfig",
     "Checkpoint",

@@ -20,7 +20,7 @@ DATASET_FORMAT_VERSION = 2  # 2: privileged ee_cmd
 TASKS = ("reach", "pick", "place", "close")
 """Task names in the order of the one-hot `task` observation."""
 
-PRIVILEGED_KEYS: dict[str, int] = {
+PRIVILEGED_SIZES: dict[str, int] = {
     "joints": 8,  # 7 arm joint angles [rad] + gripper aperture [m]
     "ee": 9,  # ee position [m], quat wxyz, two finger positions [m]
     "ee_goal": 7,  # target ee pose: xyz [m], quat wxyz
@@ -29,9 +29,12 @@ PRIVILEGED_KEYS: dict[str, int] = {
     "cabinet": 2,  # door opening of the left and right cabinet [rad]
     "ee_cmd": 7,  # commanded ee pose the next action moves (IK anchor): xyz [m], quat wxyz
 }
-"""Privileged keys in the order they are flattened, with their widths."""
+"""Privileged keys in the order they are flattened, with their widths: ``morphgym.env``'s table
+(the writer's), copied because prism may not import morphgym; a test holds the two equal."""
+PRIVILEGED_KEYS: tuple[str, ...] = tuple(PRIVILEGED_SIZES)
+"""The privileged keys in that order (the same names and types as ``morphgym.env``'s)."""
 
-PRIVILEGED_DIM = sum(PRIVILEGED_KEYS.values())  # 42
+PRIVILEGED_DIM = sum(PRIVILEGED_SIZES.values())  # 42
 GOAL_DIM = 7  # reach goal pose: xyz [m], quat wxyz; zeros for other tasks
 TASK_DIM = len(TASKS)
 MORPH_DIM = 7  # link deltas [m], torso … gripper
@@ -45,7 +48,7 @@ ACTION_FINGER = slice(7, 8)
 def privileged_columns(keys: tuple[str, ...]) -> list[int]:
     """Columns of the flat `(…, 42)` privileged vector that hold `keys`, in the order given."""
     starts, start = {}, 0
-    for key, width in PRIVILEGED_KEYS.items():
+    for key, width in PRIVILEGED_SIZES.items():
         starts[key] = range(start, start + width)
         start += width
     return [column for key in keys for column in starts[key]]
@@ -75,7 +78,7 @@ def flatten_privileged(privileged: Mapping[str, np.ndarray]) -> np.ndarray:
             f"privileged observation lacks {missing}; it needs {list(PRIVILEGED_KEYS)}"
         )
     parts = []
-    for key, width in PRIVILEGED_KEYS.items():
+    for key, width in PRIVILEGED_SIZES.items():
         part = np.asarray(privileged[key], dtype=np.float32)
         if part.shape[-1:] != (width,):
             raise ObservationError(

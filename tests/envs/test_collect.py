@@ -15,18 +15,11 @@ import pytest
 from morphgym import build_mjcf, mjcf_sha1
 from morphgym.collect import CollectConfig, collect
 from morphgym.dataset import FORMAT_VERSION, episode_seeds, shard_paths
+from morphgym.env import PRIVILEGED_SIZES
 
 SIZE = 24  # tiny images keep collection fast
 
-PRIVILEGED = {
-    "joints": 8,
-    "ee": 9,
-    "ee_goal": 7,
-    "object": 7,
-    "contact": 2,
-    "cabinet": 2,
-    "ee_cmd": 7,
-}
+PRIVILEGED = PRIVILEGED_SIZES  # the writer's table: the files must hold it
 
 
 def small(out, **kwargs):

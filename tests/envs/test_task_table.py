@@ -62,6 +62,23 @@ def test_prism_schema_has_the_table_order():
     assert tuple(s.name for s in TASK_TABLE) == TASKS
 
 
+def test_prism_schema_has_the_env_privileged_table():
+    """prism's copy of the privileged table is the env's (the writer's): names, order, widths and
+    types; and the widths are those of the env's observation space."""
+    from morphgym.env import PRIVILEGED_KEYS, PRIVILEGED_SIZES
+    from prism import schema
+
+    assert schema.PRIVILEGED_SIZES == PRIVILEGED_SIZES
+    assert list(schema.PRIVILEGED_SIZES) == list(PRIVILEGED_SIZES)  # the flattening order
+    assert schema.PRIVILEGED_KEYS == PRIVILEGED_KEYS and isinstance(PRIVILEGED_KEYS, tuple)
+    env = gym.make("MorphReach-v0", image_size=16)
+    try:
+        space = env.observation_space["privileged"]
+        assert {k: space[k].shape for k in space} == {k: (w,) for k, w in PRIVILEGED_SIZES.items()}
+    finally:
+        env.close()
+
+
 @pytest.mark.parametrize("task", ROWS)
 def test_env_id_makes_that_task(task):
     """gym.make(row.env_id) builds a MorphEnv of that task whose one-hot is 1 at row.index."""

@@ -9,6 +9,7 @@ from gymnasium import spaces
 from gymnasium.utils.env_checker import check_env
 
 from morphgym import EnvConfigError, FlatDictObservation
+from morphgym.env import PRIVILEGED_KEYS
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +36,7 @@ def test_flat_space_keys_and_shapes(reach):
     assert env.observation_space["state"].dtype == np.float32
 
 
-ALL_PRIVILEGED = ("joints", "ee", "ee_goal", "object", "contact", "cabinet", "ee_cmd")
+ALL_PRIVILEGED = PRIVILEGED_KEYS
 
 
 @pytest.mark.parametrize(

@@ -13,6 +13,7 @@ from prism_synthetic import random_observation, write_shard
 
 from prism import (
     PRIVILEGED_KEYS,
+    PRIVILEGED_SIZES,
     AugmentConfig,
     CheckpointError,
     ConfigError,
@@ -351,7 +352,7 @@ def test_target_rotation_learns_the_goal_orientation(
         policy = load_policy(cfg.out)
         assert policy.rotation_action == mode
         obs = {k: batch[k] for k in ("image", "goal", "task", "morph")}
-        splits = np.cumsum(list(PRIVILEGED_KEYS.values()))[:-1]
+        splits = np.cumsum(list(PRIVILEGED_SIZES.values()))[:-1]
         obs["privileged"] = dict(zip(PRIVILEGED_KEYS, np.split(batch["privileged"], splits, 1)))
         errors[mode] = angle(policy.act(obs, mode="privileged")[:, 3:7], goal)
     assert errors["target"] < 0.3 * errors["delta"], errors
