@@ -7,7 +7,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from morphgym.inspection import InspectConfig, OcclusionMeter, inspect
+from morphgym import Morphology
+from morphgym.inspection import InspectConfig, OcclusionMeter, inspect, reachability
 
 
 def test_occlusion_meter_sees_the_arm_hide_the_cube():
@@ -37,7 +38,7 @@ def test_sheet(tmp_path):
         )
     )
     assert set(sheet["tasks"]) == {"reach", "pick", "place", "close"}
-    assert 0.0 <= sheet["reachability"] <= 1.0
+    assert sheet["reachability"] == 1.0  # a longer bicep still reaches the 3 workspace points
     assert json.loads((tmp_path / "sheet.json").read_text())["morph"]["bicep"] == 0.1
     assert "| pick |" in (tmp_path / "sheet.md").read_text()
     assert (tmp_path / "renders.png").stat().st_size > 1000
@@ -47,3 +48,9 @@ def test_random_is_refused():
     """inspect needs one design."""
     with pytest.raises(ValueError, match="needs one design"):
         InspectConfig(morph="random")
+
+
+def test_reachability_tells_short_arms_apart():
+    """The human design reaches every sampled workspace point; the shortest links miss some."""
+    assert reachability(Morphology.human(), 20, 0) == 1.0
+    assert reachability(Morphology.minimum(), 20, 0) < 0.9

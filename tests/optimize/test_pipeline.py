@@ -6,6 +6,7 @@ import h5py
 import numpy as np
 
 from morphgym.collect import CollectConfig, collect
+from morphgym.constants import MAX_EPISODE_STEPS
 from optimize.evaluate import evaluate
 from prism import PRISMConfig, PrismDataset, Trainer, load_policy
 
@@ -25,7 +26,9 @@ def test_collect_train_evaluate(tmp_path):
     Trainer(cfg).fit(dataset)
     policy = load_policy(run)
     result = evaluate(str(run), None, "pick", episodes=2, image_size=32, envs_per_worker=2)
-    assert len(result.successes) == 2 and 0.0 <= result.success_rate <= 1.0
+    # four optimiser steps do not pick a cube: both episodes fail and run to the time limit
+    assert result.successes == (False, False) and result.success_rate == 0.0
+    assert result.steps == (MAX_EPISODE_STEPS, MAX_EPISODE_STEPS)
     fast = evaluate(
         str(run), None, "pick", episodes=2, image_size=32, envs_per_worker=2, precision="bfloat16"
     )
