@@ -1,4 +1,12 @@
-"""morphgym: MuJoCo environments whose robot is generated from a morphology vector."""
+"""morphgym: MuJoCo environments whose robot is generated from a morphology vector.
+
+What lives here: the design (``morphology``, ``constants``) and its MJCF (``mjcf``); the env
+(``env``: the Gymnasium API, observation and action; ``tasks``: each task's start and success;
+``writer``: the start written into the simulator, the arm placed by IK; ``scene``: state readers;
+``controller``: mink IK; ``rendering``); the task table (``task_table``), registration, vector envs
+and wrappers; the scripted experts (``experts``); data (``collect``, ``dataset``, ``perturb``) and
+the design inspection (``inspection``, ``demo``). It never imports torch.
+"""
 
 from __future__ import annotations
 

@@ -16,8 +16,9 @@ from morphgym.mjcf import TASKS, build_model
 from morphgym.morphology import MorphLike, Morphology
 from morphgym.rendering import CameraRenderer
 from morphgym.scene import Scene
-from morphgym.spatial import quat_conj, quat_mul, shorten_rotation, yaw_quat
+from morphgym.spatial import quat_conj, quat_mul, shorten_rotation
 from morphgym.task_table import EXPERTS, TASK_CLASSES
+from morphgym.writer import SceneWriter
 
 PRIVILEGED_SIZES: dict[str, int] = {
     "joints": 8,
@@ -162,6 +163,7 @@ class MorphEnv(gym.Env):
         self.data = mujoco.MjData(model)
         self.scene = Scene(model)
         self.controller = IKController(model, dt=1.0 / C.CONTROL_HZ)
+        self.writer = SceneWriter(model, self.data, self.scene, self.controller)
         # A design switch keeps the renderers' GL contexts (see morphgym.rendering).
         if self._onboard is None:
             self._onboard = CameraRenderer(model, self.image_size, self.image_size)
@@ -177,103 +179,8 @@ class MorphEnv(gym.Env):
                 renderer.close()
         self._onboard = self._overview = None
 
-    # ------------------------------------------------------------------ helpers for tasks
     def forward(self) -> None:
         mujoco.mj_forward(self.model, self.data)
-
-    def set_object(self, position: np.ndarray, quat: np.ndarray) -> None:
-        adr = self.scene.object_qpos
-        self.data.qpos[adr : adr + 3] = position
-        self.data.qpos[adr + 3 : adr + 7] = quat
-        dof = self.scene.object_dof
-        self.data.qvel[dof : dof + 6] = 0.0
-
-    def set_doors(self, openings: dict[int, float]) -> None:
-        """Door angles [rad] by cabinet index; doors not named are closed."""
-        for i, adr in enumerate(self.scene.door_qpos):
-            self.data.qpos[adr] = openings.get(i, 0.0)
-
-    def set_fingers(self, command: float) -> None:
-        """Finger command 0 (closed) … 1 (open), as position and servo target."""
-        opening = float(np.clip(command, 0.0, 1.0)) * C.FINGER_MAX_OPENING
-        self.data.qpos[self.scene.finger_qpos] = opening
-        self.data.ctrl[self.scene.finger_actuators] = opening
-
-    def set_arm(self, q: np.ndarray) -> None:
-        self.data.qpos[self.scene.arm_qpos] = q
-        self.data.ctrl[self.scene.arm_actuators] = q
-
-    def place_arm(self, position: np.ndarray, quat: np.ndarray, home: str) -> None:
-        """Puts the arm where reset-time IK brings the ee to the given pose.
-
-        IK runs from each seed of ``C.ARM_SEED_BENDS`` (gripper ``home`` = "down" or "forward"); the
-        solution within 1 cm of the pose with the straightest wrist, the least wound rolls and the most
-        room to its joint limits wins (else the nearest)."""
-        ctl = self.controller
-        span = ctl.arm_upper - ctl.arm_lower
-        best, best_key = None, None
-        for lift, elbow in C.ARM_SEED_BENDS:
-            seed = np.zeros(7)
-            seed[1], seed[3], seed[5] = lift, elbow, C.ARM_SEED_PITCH[home] - lift - elbow
-            self.set_arm(np.clip(seed, ctl.arm_lower, ctl.arm_upper))
-            q = ctl.solve_pose(self.data.qpos, position, quat)
-            error = float(np.linalg.norm(ctl.commanded_ee_pose().translation() - position))
-            margin = float(np.min(np.minimum(q - ctl.arm_lower, ctl.arm_upper - q) / span))
-            # A straight wrist and unwound rolls: contorted starts swing (and drop the cube) later.
-            bend = float(np.sum(q[[2, 4, 5, 6]] ** 2))
-            key = (max(error, 0.01), bend - margin)
-            if best_key is None or key < best_key:
-                best, best_key = q, key
-        assert best is not None  # C.ARM_SEED_BENDS is not empty
-        self.set_arm(best)
-
-    def perturb_arm(
-        self,
-        rng: np.random.Generator,
-        noise: float,
-        tries: int = 50,
-        min_height: float = 0.05,
-        holding: bool = False,
-    ) -> None:
-        """Adds uniform joint noise (±``noise`` [rad]) to the arm, redrawn until the arm touches
-        nothing and the ee is ``min_height`` [m] above the table; keeps the unperturbed arm if no
-        draw qualifies. ``holding``: the cube moves with the hand (:meth:`hold_object`) and its
-        contacts with the fingers are allowed."""
-        start = self.data.qpos[self.scene.arm_qpos].copy()
-        lo, hi = self.controller.arm_lower, self.controller.arm_upper
-        for _ in range(tries):
-            self.set_arm(np.clip(start + rng.uniform(-noise, noise, size=7), lo, hi))
-            self.forward()
-            if holding:
-                self.hold_object()
-                self.forward()
-            high = self.scene.ee_pos(self.data)[2] > C.TABLE_HEIGHT + min_height
-            if high and not self._arm_touches(allow_object=holding):
-                return
-        self.set_arm(start)
-        if holding:
-            self.hold_object()
-
-    def _arm_touches(self, allow_object: bool = False) -> bool:
-        arm = self.scene.arm_bodies
-        allowed = {self.scene.object_body} if allow_object else set()
-        assert self.model is not None  # set by _load in __init__
-        for i in range(self.data.ncon):
-            b1 = self.model.geom_bodyid[self.data.contact.geom1[i]]
-            b2 = self.model.geom_bodyid[self.data.contact.geom2[i]]
-            if (b1 in arm and b2 not in allowed) or (b2 in arm and b1 not in allowed):
-                return True
-        return False
-
-    def hold_object(self) -> None:
-        """Puts the cube between the closed fingers at the grasp point, aligned with the gripper."""
-        self.forward()
-        ee = self.scene.ee_pos(self.data)
-        xmat = self.data.site_xmat[self.scene.ee_site]  # row-major; column 1 is the finger axis
-        yaw = float(np.arctan2(-xmat[1], xmat[4]))
-        self.set_object(ee, yaw_quat(yaw))
-        self.data.qpos[self.scene.finger_qpos] = C.OBJECT_HALF
-        self.data.ctrl[self.scene.finger_actuators] = 0.0
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(
@@ -291,7 +198,7 @@ class MorphEnv(gym.Env):
         if self.random_morph:
             self._load(Morphology.sample(self.np_random))
         mujoco.mj_resetData(self.model, self.data)
-        self.task.reset(self, self.np_random)
+        self.task.reset(self.writer, self.np_random)
         self.forward()
         self.controller.reset(self.data)
         self.data.ctrl[self.scene.arm_actuators] = self.controller.q_cmd

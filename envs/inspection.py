@@ -110,7 +110,7 @@ def reachability(morph: Morphology, points: int, seed: int) -> float:
                 rng.uniform(*C.REACH_GOAL_Z),
             ]
         )
-        env.place_arm(target, QUAT_DOWN, home="down")
+        env.writer.place_arm(target, QUAT_DOWN, home="down")
         env.forward()
         pos, quat = env.scene.ee_pos(env.data), env.scene.ee_quat(env.data)
         reached += bool(

@@ -161,8 +161,8 @@ def perturbed_episode(
     for t in steps[rng.integers(0, len(steps), size=frames)]:
         u.data.qpos[:] = qpos[t]
         u.data.qvel[:] = 0.0
-        u.set_arm(qpos[t][u.scene.arm_qpos])
-        u.perturb_arm(  # near and far from the path
+        u.writer.set_arm(qpos[t][u.scene.arm_qpos])
+        u.writer.perturb_arm(  # near and far from the path
             rng, joints * rng.uniform(0.05, 1.0), min_height=MIN_HEIGHT[task],
             holding=task in HOLDING,
         )  # fmt: skip

@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 
 if TYPE_CHECKING:
-    from morphgym.env import MorphEnv
     from morphgym.scene import Scene
+    from morphgym.writer import SceneWriter
 
 
 class Task(abc.ABC):
@@ -29,13 +29,13 @@ class Task(abc.ABC):
         self.cabinet = 0  # index of the goal cabinet (place, close)
         self._held = 0
 
-    def reset(self, env: MorphEnv, rng: np.random.Generator) -> None:
-        """Sets the initial state in ``env.data`` (qpos, goal) for a new episode."""
+    def reset(self, writer: SceneWriter, rng: np.random.Generator) -> None:
+        """Sets the initial state in ``writer.data`` (qpos, goal) for a new episode."""
         self._held = 0
-        self.setup(env, rng)
+        self.setup(writer, rng)
 
     @abc.abstractmethod
-    def setup(self, env: MorphEnv, rng: np.random.Generator) -> None:
+    def setup(self, writer: SceneWriter, rng: np.random.Generator) -> None:
         """Draws and writes the initial state; called by :meth:`reset`."""
 
     @abc.abstractmethod

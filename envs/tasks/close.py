@@ -13,8 +13,8 @@ from morphgym.tasks.base import Task
 from morphgym.tasks.place import post_place_pose
 
 if TYPE_CHECKING:
-    from morphgym.env import MorphEnv
     from morphgym.scene import Scene
+    from morphgym.writer import SceneWriter
 
 CLOSED_TOLERANCE = np.deg2rad(5.0)  # [rad]
 
@@ -27,13 +27,13 @@ class CloseTask(Task):
     name = "close"
     index = 3
 
-    def setup(self, env: MorphEnv, rng: np.random.Generator) -> None:
+    def setup(self, writer: SceneWriter, rng: np.random.Generator) -> None:
         self.cabinet = int(rng.integers(len(C.CABINET_NAMES)))
-        env.set_doors({self.cabinet: rng.uniform(*C.CLOSE_DOOR_OPEN)})
-        env.forward()
-        center = env.scene.interior_center(env.data, self.cabinet)
+        writer.set_doors({self.cabinet: rng.uniform(*C.CLOSE_DOOR_OPEN)})
+        writer.forward()
+        center = writer.scene.interior_center(writer.data, self.cabinet)
         floor = C.TABLE_HEIGHT + C.CABINET_WALL
-        env.set_object(
+        writer.set_object(
             np.array(
                 [
                     center[0] + rng.uniform(-C.CLOSE_SCATTER, C.CLOSE_SCATTER),
@@ -45,8 +45,8 @@ class CloseTask(Task):
         )
         pose = post_place_pose(center)
         pose[:3] += rng.uniform(-C.CLOSE_SCATTER, C.CLOSE_SCATTER, size=3)
-        env.place_arm(pose[:3], pose[3:], home="forward")
-        env.set_fingers(1.0)
+        writer.place_arm(pose[:3], pose[3:], home="forward")
+        writer.set_fingers(1.0)
 
     def ee_goal(self, scene: Scene, data: mujoco.MjData) -> np.ndarray:
         cx, cy = C.CABINET_CENTERS_XY[self.cabinet]

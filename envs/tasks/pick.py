@@ -12,8 +12,8 @@ from morphgym.spatial import down_quat, yaw_of_box, yaw_quat
 from morphgym.tasks.base import Task
 
 if TYPE_CHECKING:
-    from morphgym.env import MorphEnv
     from morphgym.scene import Scene
+    from morphgym.writer import SceneWriter
 
 LIFT_HEIGHT = 0.20  # how far the object's bottom must rise above the table [m]
 
@@ -27,15 +27,15 @@ class PickTask(Task):
     index = 1
     hold_steps = 20
 
-    def setup(self, env: MorphEnv, rng: np.random.Generator) -> None:
+    def setup(self, writer: SceneWriter, rng: np.random.Generator) -> None:
         xy = np.array([rng.uniform(*C.OBJECT_X), rng.uniform(*C.OBJECT_Y)])
         yaw = rng.uniform(-np.pi / 4, np.pi / 4)
-        env.set_object(np.array([*xy, C.TABLE_HEIGHT + C.OBJECT_HALF]), yaw_quat(yaw))
+        writer.set_object(np.array([*xy, C.TABLE_HEIGHT + C.OBJECT_HALF]), yaw_quat(yaw))
         above = np.array(
             [*(xy + rng.uniform(-0.04, 0.04, size=2)), C.TABLE_HEIGHT + rng.uniform(0.10, 0.17)]
         )
-        env.place_arm(above, down_quat(rng.uniform(-0.3, 0.3)), home="down")
-        env.set_fingers(1.0)
+        writer.place_arm(above, down_quat(rng.uniform(-0.3, 0.3)), home="down")
+        writer.set_fingers(1.0)
 
     def ee_goal(self, scene: Scene, data: mujoco.MjData) -> np.ndarray:
         pose = scene.object_pose(data)

@@ -12,8 +12,8 @@ from morphgym.spatial import QUAT_FORWARD, down_quat, place_quat
 from morphgym.tasks.base import Task
 
 if TYPE_CHECKING:
-    from morphgym.env import MorphEnv
     from morphgym.scene import Scene
+    from morphgym.writer import SceneWriter
 
 RELEASE_HOLD_STEPS = 10  # steps the released cube must stay inside: the episode's last ~1/4
 
@@ -33,9 +33,9 @@ class PlaceTask(Task):
     index = 2
     hold_steps = RELEASE_HOLD_STEPS
 
-    def setup(self, env: MorphEnv, rng: np.random.Generator) -> None:
+    def setup(self, writer: SceneWriter, rng: np.random.Generator) -> None:
         self.cabinet = int(rng.integers(len(C.CABINET_NAMES)))
-        env.set_doors({self.cabinet: rng.uniform(*C.PLACE_DOOR_OPEN)})
+        writer.set_doors({self.cabinet: rng.uniform(*C.PLACE_DOOR_OPEN)})
         hold = np.array(
             [
                 rng.uniform(*C.PLACE_HOLD_X),
@@ -43,8 +43,8 @@ class PlaceTask(Task):
                 C.TABLE_HEIGHT + rng.uniform(*C.PLACE_HOLD_HEIGHT),
             ]
         )
-        env.place_arm(hold, down_quat(rng.uniform(-0.3, 0.3)), home="down")
-        env.hold_object()
+        writer.place_arm(hold, down_quat(rng.uniform(-0.3, 0.3)), home="down")
+        writer.hold_object()
 
     def ee_goal(self, scene: Scene, data: mujoco.MjData) -> np.ndarray:
         center = scene.interior_center(data, self.cabinet)

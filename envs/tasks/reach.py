@@ -12,8 +12,8 @@ from morphgym.spatial import QUAT_DOWN, down_quat, quat_angle
 from morphgym.tasks.base import Task
 
 if TYPE_CHECKING:
-    from morphgym.env import MorphEnv
     from morphgym.scene import Scene
+    from morphgym.writer import SceneWriter
 
 POSITION_TOLERANCE = 0.03  # [m]
 ANGLE_TOLERANCE = np.deg2rad(10.0)  # [rad]
@@ -36,14 +36,14 @@ class ReachTask(Task):
     index = 0
     hold_steps = 20
 
-    def setup(self, env: MorphEnv, rng: np.random.Generator) -> None:
+    def setup(self, writer: SceneWriter, rng: np.random.Generator) -> None:
         position = _workspace_point(rng)
         self.goal_pose = np.concatenate([position, QUAT_DOWN])
-        scene, data = env.scene, env.data
+        scene, data = writer.scene, writer.data
         data.mocap_pos[scene.goal_mocap] = position
         data.mocap_quat[scene.goal_mocap] = QUAT_DOWN
-        env.place_arm(_workspace_point(rng), down_quat(rng.uniform(-0.5, 0.5)), home="down")
-        env.perturb_arm(rng, JOINT_NOISE)
+        writer.place_arm(_workspace_point(rng), down_quat(rng.uniform(-0.5, 0.5)), home="down")
+        writer.perturb_arm(rng, JOINT_NOISE)
 
     def goal_observation(self) -> np.ndarray:
         return self.goal_pose.astype(np.float32)

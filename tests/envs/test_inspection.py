@@ -17,13 +17,13 @@ def test_occlusion_meter_sees_the_arm_hide_the_cube():
     env.reset(seed=0)
     meter = OcclusionMeter(env.model, 64)
     cube_geom = {env.model.geom("object").id}
-    env.set_arm(np.array([-1.2, -1.0, 0.0, 0.5, 0.0, 0.0, 0.0]))  # swung aside and up
+    env.writer.set_arm(np.array([-1.2, -1.0, 0.0, 0.5, 0.0, 0.0, 0.0]))  # swung aside and up
     env.forward()
     clear = meter.visible_fraction(env.data, mujoco.mjtObj.mjOBJ_GEOM, cube_geom)
     cube = env.scene.object_pose(env.data)[:3]
     camera = env.data.cam_xpos[env.model.camera("onboard").id]
     between = cube + 0.2 * (camera - cube)  # the hand on the line of sight to the cube
-    env.place_arm(between, np.array([0.7071, 0, 0.7071, 0]), home="down")
+    env.writer.place_arm(between, np.array([0.7071, 0, 0.7071, 0]), home="down")
     env.forward()
     hidden = meter.visible_fraction(env.data, mujoco.mjtObj.mjOBJ_GEOM, cube_geom)
     meter.close()
