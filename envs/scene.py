@@ -41,6 +41,7 @@ class Scene:
         )
         self.interior_sites = [model.site(f"cabinet_{n}_interior").id for n in C.CABINET_NAMES]
         self.cabinet_bodies = [model.body(f"cabinet_{n}").id for n in C.CABINET_NAMES]
+        self.door_geoms = [model.geom(f"door_{n}").id for n in C.CABINET_NAMES]
 
     # --------------------------------------------------------------------- state readers
     def ee_pos(self, data: mujoco.MjData) -> np.ndarray:

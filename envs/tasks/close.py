@@ -55,4 +55,7 @@ class CloseTask(Task):
 
     def condition(self, scene: Scene, data: mujoco.MjData) -> tuple[bool, dict[str, float]]:
         opening = float(data.qpos[scene.door_qpos[self.cabinet]])
-        return opening < CLOSED_TOLERANCE, {"door_opening": opening}
+        # the hand's distance to the goal door's centre: did a failed episode ever get there?
+        door = data.geom_xpos[scene.door_geoms[self.cabinet]]
+        reach = float(np.linalg.norm(scene.ee_pos(data) - door))
+        return opening < CLOSED_TOLERANCE, {"door_opening": opening, "door_distance": reach}

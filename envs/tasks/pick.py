@@ -42,5 +42,8 @@ class PickTask(Task):
         return np.concatenate([pose[:3], down_quat(yaw_of_box(pose[3:]))])
 
     def condition(self, scene: Scene, data: mujoco.MjData) -> tuple[bool, dict[str, float]]:
-        lift = float(scene.object_pose(data)[2] - C.OBJECT_HALF - C.TABLE_HEIGHT)
-        return lift > LIFT_HEIGHT, {"object_lift": lift}
+        obj = scene.object_pose(data)[:3]
+        lift = float(obj[2] - C.OBJECT_HALF - C.TABLE_HEIGHT)
+        # the hand's distance to the cube says whether a failed episode ever reached it
+        reach = float(np.linalg.norm(scene.ee_pos(data) - obj))
+        return lift > LIFT_HEIGHT, {"object_lift": lift, "grasp_distance": reach}

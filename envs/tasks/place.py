@@ -52,11 +52,16 @@ class PlaceTask(Task):
         return np.concatenate([[center[0], center[1], floor + C.OBJECT_HALF + 0.01], place_quat()])
 
     def condition(self, scene: Scene, data: mujoco.MjData) -> tuple[bool, dict[str, float]]:
-        inside = scene.inside_cabinet(data, self.cabinet, scene.object_pose(data)[:3])
+        obj = scene.object_pose(data)[:3]
+        inside = scene.inside_cabinet(data, self.cabinet, obj)
         touching = scene.finger_contact(data)
         return inside and not touching, {
             "object_inside": float(inside),
             "touching": float(touching),
+            # how far the cube is from the goal cabinet's interior centre [m]
+            "cabinet_distance": float(
+                np.linalg.norm(obj - scene.interior_center(data, self.cabinet))
+            ),
         }
 
 
