@@ -55,7 +55,7 @@ def main() -> None:
         ["design", "deltas [cm]", "π_R", "π_R 95 % CI", "π^T", "π^T 95 % CI", "gap π^T − π_R"],
         spearman=rho,
         targeted_demonstrations=n,
-        surrogate_demonstrations=scale.base_episodes,
+        surrogate_demonstrations=scale.base.collect.episodes,
     )
     print(f"Spearman rank correlation π_R vs π^T over {len(rows)} designs: {rho:.2f}")
 

@@ -24,9 +24,10 @@ def main() -> None:
 
     base = X.base_run(scale)
     policy = base / "policy"
+    budget, episodes = scale.base.search.budget, scale.base.search.episodes
     searches = {
         "π_R-optimised": X.search_designs(
-            scale, policy, base / "search", "reach", "onboard", scale.budget, scale.search_episodes
+            scale, policy, base / "search", "reach", "onboard", budget, episodes
         ),
         "π_P-optimised": X.search_designs(
             scale,
@@ -34,8 +35,8 @@ def main() -> None:
             base / "search_privileged",
             "reach",
             "privileged",
-            scale.budget,
-            scale.search_episodes,
+            budget,
+            episodes,
         ),
     }
     designs = {name: X.best_design(best) for name, best in searches.items()}

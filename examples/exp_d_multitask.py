@@ -27,12 +27,10 @@ def main() -> None:
 
     from optimize.run import run
 
-    cfg = X._run_config(
-        scale,
-        scale.root / "multitask",
-        TASKS,
-        episodes=scale.multitask_episodes,
-        train_steps=scale.multitask_steps,
+    cfg = scale.base.updated(
+        out=scale.root / "multitask",
+        collect={"tasks": TASKS, "episodes": scale.multitask_episodes},
+        train={"steps": scale.multitask_steps},
     )
     run(cfg, stages=("collect", "train"))
     policy = cfg.out / "policy"

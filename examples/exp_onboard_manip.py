@@ -39,7 +39,8 @@ from matplotlib.figure import Figure
 from morphgym import TASKS, Morphology
 from optimize import experiments as X
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, evaluate, wilson_interval
-from optimize.run import RunConfig, StageTimer, collect_stage, perturbed_tasks
+from optimize.run import StageTimer, collect_stage, perturbed_tasks
+from optimize.run_config import CollectSettings, RunConfig
 from prism import PRISMConfig, PrismDataset
 
 NAME = "onboard_manip"
@@ -62,7 +63,7 @@ SCALES = {
     "small": Scale(
         episodes=X.SCALES["small"].multitask_episodes,
         steps=X.SCALES["small"].multitask_steps,
-        batch_size=X.SCALES["small"].batch_size,
+        batch_size=X.SCALES["small"].preset.train.batch_size,
         image_size=X.SCALES["small"].image_size,
         eval_episodes=X.SCALES["small"].eval_episodes,
     ),
@@ -124,12 +125,14 @@ def data_folders(arm: str, root: Path, scale: Scale, workers: int) -> tuple[list
     resumed in ``root/data``; and their wall [s] as the stages recorded it."""
     cfg = RunConfig(
         out=root,
-        tasks=TASKS,
-        episodes=scale.episodes,
-        image_size=scale.image_size,
-        workers=workers,
-        perturb_frames=ARMS[arm].get("perturb_frames", 0),
-        perturb_tasks=ARMS[arm].get("perturb_tasks", ("reach",)),
+        collect=CollectSettings(
+            tasks=TASKS,
+            episodes=scale.episodes,
+            image_size=scale.image_size,
+            workers=workers,
+            perturb_frames=ARMS[arm].get("perturb_frames", 0),
+            perturb_tasks=ARMS[arm].get("perturb_tasks", ("reach",)),
+        ),
     )
     log: dict[str, Any] = {}
     folders = collect_stage(cfg, StageTimer(log))

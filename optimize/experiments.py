@@ -24,24 +24,20 @@ import numpy as np
 
 from morphgym import LINKS, Morphology
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, evaluate
+from optimize.run_config import PAPER_PRISM, PRESETS, PROJECT_PRISM, RunConfig
 
 
 @dataclasses.dataclass(frozen=True)
 class Scale:
-    """The numbers of one scale of the experiments (everything else is the same code)."""
+    """The numbers of one scale of the experiments (everything else is the same code).
 
-    name: str
-    image_size: int
-    encoder: str
-    workers: int  # collection workers, evaluation workers and designs searched at once
-    # the base run: cross-design reach demonstrations, PRISM, search with π_R on reach
-    base_episodes: int
-    base_steps: int
-    batch_size: int
-    budget: int
-    search_episodes: int
-    top_k: int
-    # final evaluations (π_R against π^T, designs against each other)
+    The base run, and every other run's data and training, start from ``magic run``'s preset of
+    the same name (:attr:`preset`); the fields here are what only the experiments have.
+    """
+
+    name: str  # of the scale and of its preset in optimize.run_config.PRESETS
+    # final evaluations (π_R against π^T, designs against each other); the base run's top designs
+    # are re-evaluated on as many
     eval_episodes: int
     # targeted policies π^T: demonstrations on one design only
     data_sizes: tuple[int, ...]  # experiment B; A uses the largest
@@ -54,6 +50,39 @@ class Scale:
     multitask_steps: int
     multitask_budget: int
     multitask_search_episodes: int
+    # episodes per design of the reach searches, where they differ from the preset's (which has one
+    # number for all its tasks); None: the preset's
+    reach_search_episodes: int | None = None
+
+    @property
+    def preset(self) -> RunConfig:
+        """``magic run``'s preset of this name with ``--prism``'s PRISM."""
+        return PRESETS[self.name].updated(**PRISM_CONFIGS[PRISM])
+
+    @property
+    def base(self) -> RunConfig:
+        """The base run: the preset on reach, in ``root/base``, searched with π_R on reach."""
+        preset = self.preset
+        episodes = self.reach_search_episodes
+        return preset.updated(
+            out=self.root / "base",
+            collect={"tasks": ("reach",)},
+            search={
+                "task": "reach",
+                "episodes": preset.search.episodes if episodes is None else episodes,
+                "top_k_episodes": self.eval_episodes,
+            },
+        )
+
+    @property
+    def workers(self) -> int:
+        """Collection and evaluation workers."""
+        return self.preset.collect.workers
+
+    @property
+    def image_size(self) -> int:
+        """The onboard image side [px] of every run and evaluation."""
+        return self.preset.collect.image_size
 
     def eval_config(self, mode: str) -> EvalConfig:
         """The final evaluations: ``eval_episodes`` held-out episodes from ``HELD_OUT_SEED``."""
@@ -75,15 +104,6 @@ SCALES: dict[str, Scale] = {
     # Seconds: for the tests and a first look; the numbers mean nothing.
     "tiny": Scale(
         name="tiny",
-        image_size=32,
-        encoder="small",
-        workers=2,
-        base_episodes=16,
-        base_steps=30,
-        batch_size=16,
-        budget=3,
-        search_episodes=2,
-        top_k=1,
         eval_episodes=4,
         data_sizes=(4, 8),
         target_steps=20,
@@ -96,15 +116,6 @@ SCALES: dict[str, Scale] = {
     # What runs on a 2-core CPU in about an hour per experiment (docs/results.md).
     "small": Scale(
         name="small",
-        image_size=64,
-        encoder="small",
-        workers=2,
-        base_episodes=5000,
-        base_steps=30000,  # 3x the 10 000 of the published A–D: 0.64 against 0.50 (results.md)
-        batch_size=64,
-        budget=20,
-        search_episodes=24,
-        top_k=3,
         eval_episodes=64,
         data_sizes=(50, 100, 200, 400, 800),
         target_steps=2000,
@@ -117,15 +128,6 @@ SCALES: dict[str, Scale] = {
     # The paper: 500k trajectories, 150² images, 1000 designs, 50 at once, 500 / 200 episodes.
     "paper": Scale(
         name="paper",
-        image_size=150,
-        encoder="wide",
-        workers=50,
-        base_episodes=125_000,
-        base_steps=500_000,
-        batch_size=256,
-        budget=1000,
-        search_episodes=500,
-        top_k=10,
         eval_episodes=500,
         data_sizes=(250, 500, 1000, 2500, 5000, 10_000, 25_000),
         target_steps=200_000,
@@ -134,18 +136,16 @@ SCALES: dict[str, Scale] = {
         multitask_steps=500_000,
         multitask_budget=1000,
         multitask_search_episodes=200,
+        reach_search_episodes=500,
     ),
 }
 
 RUNS = Path("runs/experiments")  # run folders: <RUNS>/<scale>/...
 RESULTS = Path("docs/results")  # tables and figures
-#: PRISM's configuration in every run of the experiments (``--prism``): ``project`` is what made π_R
-#: work (the target rotation, 32 perturbed frames per reach demonstration; beyond the paper,
-#: docs/results.md "The rotation as a target orientation"), ``paper`` the paper's PRISM (row 0).
-PRISM_CONFIGS: dict[str, dict[str, Any]] = {
-    "project": {"rotation_action": "target", "perturb_frames": 32},
-    "paper": {"rotation_action": "delta", "perturb_frames": 0},
-}
+#: PRISM's configuration in every run of the experiments (``--prism``), as
+#: :meth:`RunConfig.updated` takes it: ``project`` is what made π_R work (beyond the paper), ``paper``
+#: the paper's PRISM (row 0).
+PRISM_CONFIGS: dict[str, dict[str, Any]] = {"project": PROJECT_PRISM, "paper": PAPER_PRISM}
 PRISM = "project"
 
 
@@ -177,35 +177,9 @@ def base_run(scale: Scale) -> Path:
     """``magic run`` at this scale (reach): the cross-design policy and the π_R search."""
     from optimize.run import run
 
-    cfg = _run_config(
-        scale,
-        scale.root / "base",
-        ("reach",),
-        search_task="reach",
-        budget=scale.budget,
-        search_episodes=scale.search_episodes,
-        top_k=scale.top_k,
-        top_k_episodes=scale.eval_episodes,
-    )
+    cfg = scale.base
     run(cfg, stages=("collect", "train", "search"))
     return cfg.out
-
-
-def _run_config(scale: Scale, out: Path, tasks: tuple[str, ...], **fields: Any) -> Any:
-    from optimize.run import RunConfig
-
-    return RunConfig(
-        out=out,
-        tasks=tasks,
-        episodes=fields.pop("episodes", scale.base_episodes),
-        image_size=scale.image_size,
-        workers=scale.workers,
-        train_steps=fields.pop("train_steps", scale.base_steps),
-        batch_size=scale.batch_size,
-        image_encoder=scale.encoder,  # type: ignore[arg-type]
-        parallel=scale.workers,
-        **(PRISM_CONFIGS[PRISM] | fields),
-    )
 
 
 def train_or_resume(cfg: Any, dataset: Callable[[], Any], who: str) -> float:
@@ -230,9 +204,11 @@ def train_or_resume(cfg: Any, dataset: Callable[[], Any], who: str) -> float:
 def search_designs(
     scale: Scale, policy: Path, out: Path, task: str, objective: str, budget: int, episodes: int
 ) -> dict[str, Any]:
-    """A search with ``policy`` (resumed if ``out`` holds one); returns its ``best.json``."""
+    """A search with ``policy`` (resumed if ``out`` holds one), run as the base run's search but for
+    ``task``, ``objective``, ``budget`` and ``episodes``; returns its ``best.json``."""
     from optimize.search import SearchConfig, search
 
+    settings = scale.base.search
     best = out / "best.json"
     if best.exists() and json.loads(best.read_text())["complete"] >= budget:
         print(f"experiments: search in {out} already done, skipping")
@@ -243,10 +219,10 @@ def search_designs(
             task=task,  # type: ignore[arg-type]
             objective=objective,  # type: ignore[arg-type]
             budget=budget,
-            parallel=scale.workers,
+            parallel=settings.parallel,
             episodes=episodes,
-            top_k=scale.top_k,
-            top_k_episodes=scale.eval_episodes,
+            top_k=settings.top_k,
+            top_k_episodes=settings.top_k_episodes,
             out=out,
             image_size=scale.image_size,
         )
@@ -270,13 +246,10 @@ def targeted_policy(scale: Scale, design: Morphology, episodes: int) -> Path:
     """π^T: PRISM trained on ``episodes`` reach demonstrations of ``design`` alone."""
     from optimize.run import StageTimer, collect_stage, train_stage
 
-    cfg = _run_config(
-        scale,
-        scale.root / "targeted" / design_key(design) / f"n{episodes}",
-        ("reach",),
-        episodes=episodes,
-        train_steps=scale.target_steps,
-        morph=json.dumps(design.to_dict()),
+    cfg = scale.base.updated(
+        out=scale.root / "targeted" / design_key(design) / f"n{episodes}",
+        collect={"episodes": episodes, "morph": json.dumps(design.to_dict())},
+        train={"steps": scale.target_steps},
     )
     timer = StageTimer({})
     folders = collect_stage(cfg, timer)
@@ -400,7 +373,7 @@ def write_result(
     rows = list(table)
     payload = {
         "experiment": name,
-        "scale": dataclasses.asdict(scale),
+        "scale": dataclasses.asdict(scale) | {"base": dataclasses.asdict(scale.base)},
         "written": time.strftime("%Y-%m-%d %H:%M"),
         "rows": rows,
         **extra,

@@ -55,7 +55,8 @@ def test_run_prints_a_config_error_as_one_line(tmp_path, capsys):
     """A bad --config is a RunError (an OptimizeError) that magic run prints as one line with
     status 2; a bad field is tyro's parse error, also status 2; the library raises, never exits."""
     from optimize.errors import OptimizeError
-    from optimize.run import RunConfig, RunError
+    from optimize.run import RunError
+    from optimize.run_config import CollectSettings
 
     assert run_main(["--config", str(tmp_path / "nope.json")]) == 2
     err = capsys.readouterr().err.strip()
@@ -65,7 +66,7 @@ def test_run_prints_a_config_error_as_one_line(tmp_path, capsys):
     assert parsed.value.code == 2
     assert "perturb_frames must be >= 0, got -1" in capsys.readouterr().err
     with pytest.raises(OptimizeError, match="non-empty subset"):
-        RunConfig(tasks=())
+        CollectSettings(tasks=())
     with pytest.raises(RunError, match=r"perturb_tasks \['lift'\] must be a subset"):
-        RunConfig(perturb_tasks=("lift",))
+        CollectSettings(perturb_tasks=("lift",))
     assert issubclass(RunError, OptimizeError)

@@ -41,9 +41,47 @@ def test_every_scale_is_consistent():
     paper scale carries the paper's numbers."""
     for scale in X.SCALES.values():
         assert list(scale.data_sizes) == sorted(set(scale.data_sizes)), scale.name
-        assert scale.top_k <= scale.budget
-    paper = X.SCALES["paper"]
-    assert (paper.image_size, paper.budget, paper.search_episodes) == (150, 1000, 500)
+        assert scale.base.search.top_k <= scale.base.search.budget
+    paper = X.SCALES["paper"].base
+    assert (paper.collect.image_size, paper.search.budget, paper.search.episodes) == (
+        150,
+        1000,
+        500,
+    )
+
+
+#: The base runs' numbers as each scale wrote them before they came from magic run's presets:
+#: episodes, training steps, batch, image side, encoder, workers (= designs at once), budget,
+#: search episodes, top k and its episodes.
+BASE_NUMBERS = {
+    "tiny": (16, 30, 16, 32, "small", 2, 3, 2, 1, 4),
+    "small": (5000, 30000, 64, 64, "small", 2, 20, 24, 3, 64),
+    "paper": (125_000, 500_000, 256, 150, "wide", 50, 1000, 500, 10, 500),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BASE_NUMBERS))
+def test_base_run_is_the_preset_on_reach(name):
+    """A scale's base run is magic run's preset of its name on reach, searched on reach, with the
+    numbers the scale had of its own before."""
+    from optimize.run_config import PRESETS
+
+    base = X.SCALES[name].base
+    collect, train, search = base.collect, base.train, base.search
+    assert (collect.tasks, search.task, search.parallel) == (("reach",), "reach", collect.workers)
+    assert (
+        collect.episodes,
+        train.steps,
+        train.batch_size,
+        collect.image_size,
+        train.image_encoder,
+        collect.workers,
+        search.budget,
+        search.episodes,
+        search.top_k,
+        search.top_k_episodes,
+    ) == BASE_NUMBERS[name]
+    assert base.train == PRESETS[name].train
 
 
 def test_the_papers_prism_is_one_flag_away(monkeypatch, tmp_path):
@@ -54,13 +92,18 @@ def test_the_papers_prism_is_one_flag_away(monkeypatch, tmp_path):
     tiny = X.SCALES["tiny"]
     monkeypatch.setattr(sys, "argv", ["exp", "--scale", "tiny", "--runs", str(tmp_path)])
     assert X.parse_args(None) == tiny and X.PRISM == "project"
-    cfg = X._run_config(tiny, tmp_path / "base", ("reach",))
-    assert (cfg.rotation_action, cfg.perturb_frames) == ("target", 32)
+    cfg = tiny.base
+    assert cfg.out == tmp_path / "tiny" / "base"
+    assert (cfg.train.rotation_action, cfg.collect.perturb_frames) == ("target", 32)
     assert tiny.root == tmp_path / "tiny"
     monkeypatch.setattr(sys, "argv", ["exp", "--scale", "tiny", "--prism", "paper"])
     X.parse_args(None)
-    cfg = X._run_config(tiny, tmp_path / "base", ("reach",), train_steps=7)
-    assert (cfg.rotation_action, cfg.perturb_frames, cfg.train_steps) == ("delta", 0, 7)
+    cfg = tiny.base.updated(train={"steps": 7})
+    assert (cfg.train.rotation_action, cfg.collect.perturb_frames, cfg.train.steps) == (
+        "delta",
+        0,
+        7,
+    )
     assert tiny.root.name == "tiny-paper-prism"
 
 

@@ -8,24 +8,16 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+import tyro
 
 from optimize.run import PRESETS, RunConfig, RunError, _split_config, run
+from optimize.run_config import CollectSettings, SearchSettings, TrainSettings
 
-TINY = {
-    "tasks": ("reach",),
-    "episodes": 2,
-    "perturb_frames": 2,
-    "image_size": 24,
-    "workers": 1,
-    "train_steps": 3,
-    "batch_size": 8,
-    "budget": 2,
-    "parallel": 1,
-    "search_episodes": 1,
-    "top_k": 1,
-    "top_k_episodes": 1,
-    "device": "cpu",
-}
+TINY = RunConfig(
+    collect=CollectSettings(episodes=2, perturb_frames=2, image_size=24, workers=1),
+    train=TrainSettings(steps=3, batch_size=8, device="cpu"),
+    search=SearchSettings(budget=2, parallel=1, episodes=1, top_k=1, top_k_episodes=1),
+)
 
 
 #: Numbers of the TINY run, kept across refactors (issue 16: same seeds, same datasets, policies
@@ -87,7 +79,7 @@ def assert_pinned(numbers: dict) -> None:
 @pytest.mark.slow
 def test_pipeline_runs_and_resumes(tmp_path, capsys):
     """All stages produce their outputs; a second run skips each stage and says so."""
-    cfg = RunConfig(out=tmp_path, **TINY)
+    cfg = dataclasses.replace(TINY, out=tmp_path)
     log = run(cfg)
     assert {"collect/reach", "perturb/reach", "train", "search"} <= set(log)
     assert log["perturb/reach"]["frames"] == 2 * 2
@@ -107,30 +99,126 @@ def test_pipeline_runs_and_resumes(tmp_path, capsys):
     assert saved["total_wall_s"] >= log["train"]["wall_s"] + log["search"]["wall_s"] - 0.1
     # a finished policy of another configuration is an error that names the field, not reused
     with pytest.raises(RunError, match=r"rotation_action: saved 'target', given 'delta'.*delete"):
-        run(RunConfig(out=tmp_path, **(TINY | {"rotation_action": "delta"})))
+        run(cfg.updated(train={"rotation_action": "delta"}))
 
 
 def test_presets_and_config_files(tmp_path):
     """quick is the default; paper is the paper's scale, paper-faithful that with the paper's PRISM;
     a JSON file overrides fields."""
     assert _split_config([])[0] == PRESETS["quick"]
-    paper, rest = _split_config(["--config", "paper", "--budget", "5"])
-    assert paper.budget == 1000 and paper.parallel == 50 and paper.image_size == 150
-    for name in ("quick", "small", "paper"):  # the project's PRISM, beyond the paper
-        assert PRESETS[name].rotation_action == "target" and PRESETS[name].perturb_frames == 32
+    paper, rest = _split_config(["--config", "paper", "--search.budget", "5"])
+    assert paper.search.budget == 1000 and paper.search.parallel == 50
+    assert paper.collect.image_size == 150
+    for name in ("tiny", "quick", "small", "paper"):  # the project's PRISM, beyond the paper
+        preset = PRESETS[name]
+        assert (preset.train.rotation_action, preset.collect.perturb_frames) == ("target", 32)
     faithful, _ = _split_config(["--config", "paper-faithful"])  # the paper's PRISM, its scale
-    assert (faithful.rotation_action, faithful.perturb_frames) == ("delta", 0)
+    assert (faithful.train.rotation_action, faithful.collect.perturb_frames) == ("delta", 0)
     assert (
-        dataclasses.replace(faithful, out=paper.out, rotation_action="target", perturb_frames=32)
+        faithful.updated(
+            out=paper.out, train={"rotation_action": "target"}, collect={"perturb_frames": 32}
+        )
         == paper
     )
-    assert rest == ["--budget", "5"]
+    assert rest == ["--search.budget", "5"]
     path = tmp_path / "cfg.json"
     path.write_text(json.dumps({"budget": 7, "tasks": ["pick"]}))
     cfg, _ = _split_config([f"--config={path}"])
-    assert cfg.budget == 7 and cfg.tasks == ("pick",)
+    assert cfg.search.budget == 7 and cfg.collect.tasks == ("pick",)
     path.write_text(json.dumps({"budgett": 7}))
-    with pytest.raises(RunError, match="unknown fields"):
+    with pytest.raises(RunError, match=r"unknown fields \['budgett'\] in "):
         _split_config(["--config", str(path)])
     with pytest.raises(ValueError, match="non-empty subset"):
-        RunConfig(tasks=("fly",))
+        CollectSettings(tasks=("fly",))
+
+
+def test_nested_and_flat_config_files_are_the_same_run(tmp_path):
+    """A JSON file may nest the fields as RunConfig does or use their flat names of before; an
+    unknown nested name is an error that names it."""
+    nested, flat = tmp_path / "nested.json", tmp_path / "flat.json"
+    nested.write_text(
+        json.dumps(
+            {
+                "out": "runs/x",
+                "collect": {"tasks": ["reach", "pick"], "perturb_tasks": ["pick"]},
+                "train": {"steps": 9},
+                "search": {"task": "all", "episodes": 3},
+            }
+        )
+    )
+    flat.write_text(
+        json.dumps(
+            {
+                "out": "runs/x",
+                "tasks": ["reach", "pick"],
+                "perturb_tasks": ["pick"],
+                "train_steps": 9,
+                "search_task": "all",
+                "search_episodes": 3,
+            }
+        )
+    )
+    cfg = _split_config(["--config", str(nested)])[0]
+    assert cfg == _split_config(["--config", str(flat)])[0]
+    assert cfg == PRESETS["quick"].updated(
+        out=Path("runs/x"),
+        collect={"tasks": ("reach", "pick"), "perturb_tasks": ("pick",)},
+        train={"steps": 9},
+        search={"task": "all", "episodes": 3},
+    )
+    nested.write_text(json.dumps({"search": {"budgett": 7}}))
+    with pytest.raises(RunError, match=r"unknown fields \['search.budgett'\] in "):
+        _split_config(["--config", str(nested)])
+
+
+def test_run_json_config_reads_back_as_a_config_file(tmp_path):
+    """The resolved config run.json keeps (nested) is a config file of the same run."""
+    cfg = PRESETS["paper-faithful"]
+    path = tmp_path / "cfg.json"
+    path.write_text(json.dumps(dataclasses.asdict(cfg), default=str))
+    assert _split_config(["--config", str(path)])[0] == cfg
+
+
+#: Each flat flag of before the nesting and its nested spelling, with a value that differs from the
+#: quick preset's.
+FLAT_AND_NESTED = [
+    ("--tasks", "--collect.tasks", ["reach", "pick"]),
+    ("--episodes", "--collect.episodes", ["7"]),
+    ("--morph", "--collect.morph", ["human"]),
+    ("--perturb-frames", "--collect.perturb-frames", ["0"]),
+    ("--perturb-tasks", "--collect.perturb-tasks", ["pick"]),
+    ("--image-size", "--collect.image-size", ["32"]),
+    ("--workers", "--collect.workers", ["1"]),
+    ("--backend", "--collect.backend", ["ray"]),
+    ("--ray-address", "--collect.ray-address", ["auto"]),
+    ("--train-steps", "--train.steps", ["8000"]),
+    ("--batch-size", "--train.batch-size", ["16"]),
+    ("--image-encoder", "--train.image-encoder", ["wide"]),
+    ("--device", "--train.device", ["cpu"]),
+    ("--rotation-action", "--train.rotation-action", ["delta"]),
+    ("--search-task", "--search.task", ["all"]),
+    ("--objective", "--search.objective", ["privileged"]),
+    ("--sampler", "--search.sampler", ["random"]),
+    ("--budget", "--search.budget", ["30"]),
+    ("--parallel", "--search.parallel", ["1"]),
+    ("--search-episodes", "--search.episodes", ["5"]),
+    ("--top-k", "--search.top-k", ["1"]),
+    ("--top-k-episodes", "--search.top-k-episodes", ["8"]),
+    ("--storage", "--search.storage", ["sqlite:///x.db"]),
+]
+
+
+@pytest.mark.parametrize(("flat", "nested", "value"), FLAT_AND_NESTED, ids=lambda x: str(x))
+def test_flat_flags_are_aliases_of_the_nested_ones(flat, nested, value):
+    """``magic run --budget 30`` parses to the config of ``--search.budget 30``, and differs from
+    the preset."""
+    base = PRESETS["quick"]
+    via_flat = tyro.cli(RunConfig, args=[flat, *value], default=base)
+    assert via_flat == tyro.cli(RunConfig, args=[nested, *value], default=base) != base
+
+
+def test_every_flat_name_has_its_alias():
+    """The flat names a JSON file may use are exactly the aliases the flag test covers."""
+    from optimize.run_config import _flat_names
+
+    assert sorted(_flat_names()) == sorted(f[2:].replace("-", "_") for f, _, _ in FLAT_AND_NESTED)

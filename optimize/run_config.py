@@ -1,0 +1,242 @@
+"""``magic run``'s configuration: a :class:`RunConfig` of four stage settings, and its presets.
+
+Each stage reads its own frozen settings (``cfg.collect``, ``cfg.train``, ``cfg.search``,
+``cfg.report``); tyro makes the command line from them, one flag per field under the stage's name
+(``magic run --search.budget 30 --train.steps 8000``). The flat names of before the nesting stay
+aliases (``--budget 30 --train-steps 8000``) and keys of a JSON config file (:meth:`RunConfig.updated`).
+
+:data:`PRESETS` holds every scale in one place: ``magic run --config NAME`` and the experiments'
+scales (``optimize.experiments.SCALES``) start from them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import typing
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import tyro
+
+from morphgym import TASKS
+from optimize.errors import OptimizeError
+
+
+class RunError(OptimizeError):
+    """A bad ``magic run`` config (preset, file or field), or a stage that could not finish."""
+
+
+def _arg(help: str, flat: str | None = None) -> Any:
+    """tyro's field options; ``flat`` is the field's name before the nesting (issue 16), kept as
+    a command-line alias (``--train-steps``) and a key of a flat JSON config file."""
+    return tyro.conf.arg(help=help, aliases=(f"--{flat.replace('_', '-')}",) if flat else None)
+
+
+@dataclasses.dataclass(frozen=True)
+class CollectSettings:
+    """Algorithm 1's demonstrations (magic collect) and their perturbed frames (magic perturb)."""
+
+    tasks: Annotated[tuple[str, ...], _arg("tasks to collect and train on", "tasks")] = ("reach",)
+    episodes: Annotated[int, _arg("successful demonstrations per task", "episodes")] = 1000
+    morph: Annotated[str, _arg("designs of the collection: random (Alg. 1)", "morph")] = "random"
+    perturb_frames: Annotated[
+        int,
+        _arg(
+            "expert-labelled states near each demonstration of the perturb tasks (magic perturb; "
+            "beyond the paper, docs/collection.md); 0 = none, as the paper",
+            "perturb_frames",
+        ),
+    ] = 32
+    perturb_tasks: Annotated[
+        tuple[str, ...],
+        _arg(
+            "tasks whose demonstrations get perturbed frames (of --collect.tasks)", "perturb_tasks"
+        ),
+    ] = ("reach",)
+    image_size: Annotated[
+        int, _arg("onboard image side [px] of the data and the search (paper: 150)", "image_size")
+    ] = 64
+    workers: Annotated[int, _arg("collection and perturbation workers", "workers")] = 2
+    backend: Annotated[Literal["process", "ray"], _arg("collection backend", "backend")] = "process"
+    ray_address: Annotated[str | None, _arg("Ray cluster; default local", "ray_address")] = None
+
+    def __post_init__(self) -> None:
+        unknown = [t for t in self.tasks if t not in TASKS]
+        if unknown or not self.tasks:
+            raise RunError(f"tasks {list(self.tasks)} must be a non-empty subset of {list(TASKS)}")
+        if self.perturb_frames < 0:
+            raise RunError(f"perturb_frames must be >= 0, got {self.perturb_frames}")
+        if any(t not in TASKS for t in self.perturb_tasks):
+            raise RunError(f"perturb_tasks {list(self.perturb_tasks)} must be a subset of {TASKS}")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainSettings:
+    """PRISM's training (magic train) on every folder the collection wrote."""
+
+    steps: Annotated[int, _arg("PRISM optimiser steps", "train_steps")] = 4000
+    batch_size: Annotated[int, _arg("PRISM batch size", "batch_size")] = 64
+    image_encoder: Annotated[
+        Literal["small", "wide", "keypoint"], _arg("encoder R", "image_encoder")
+    ] = "small"
+    device: Annotated[str, _arg("training device: auto, cpu, cuda", "device")] = "auto"
+    rotation_action: Annotated[
+        Literal["delta", "target"],
+        _arg(
+            "what π's quaternion is: target (a world-frame orientation; beyond the paper, "
+            "docs/prism.md) or delta (the paper's per-step turn)",
+            "rotation_action",
+        ),
+    ] = "target"
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchSettings:
+    """The morphology search (magic optimize) with the trained policy as the surrogate."""
+
+    task: Annotated[
+        Literal["reach", "manipulation", "all"], _arg("tasks of the objective", "search_task")
+    ] = "reach"
+    objective: Annotated[
+        Literal["onboard", "privileged"], _arg("π_R (paper) or π_P", "objective")
+    ] = "onboard"
+    sampler: Annotated[Literal["tpe", "gp", "cmaes", "random"], _arg("sampler", "sampler")] = "tpe"
+    budget: Annotated[int, _arg("designs evaluated", "budget")] = 12
+    parallel: Annotated[int, _arg("designs evaluated at once", "parallel")] = 2
+    episodes: Annotated[int, _arg("episodes per design and task", "search_episodes")] = 16
+    top_k: Annotated[int, _arg("best designs re-evaluated", "top_k")] = 2
+    top_k_episodes: Annotated[int, _arg("episodes of the re-evaluation", "top_k_episodes")] = 32
+    storage: Annotated[str | None, _arg("Optuna storage URL", "storage")] = None
+
+
+@dataclasses.dataclass(frozen=True)
+class ReportSettings:
+    """The report of the search (magic report): its table and videos."""
+
+    top_k: Annotated[int, _arg("best designs in the report's table")] = 3
+    videos: Annotated[bool, _arg("write a rollout video of each design")] = True
+    video_steps: Annotated[int, _arg("most env steps per task in a video")] = 200
+
+    def __post_init__(self) -> None:
+        for name in ("top_k", "video_steps"):
+            if getattr(self, name) < 1:
+                raise RunError(f"report.{name} must be >= 1, got {getattr(self, name)}")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """One end-to-end run: its folder, its seed and each stage's settings; the presets differ only
+    in these numbers."""
+
+    out: Annotated[Path, _arg("run folder")] = Path("runs/quick")
+    seed: Annotated[int, _arg("seed of every stage")] = 0
+    collect: CollectSettings = dataclasses.field(default_factory=CollectSettings)
+    train: TrainSettings = dataclasses.field(default_factory=TrainSettings)
+    search: SearchSettings = dataclasses.field(default_factory=SearchSettings)
+    report: ReportSettings = dataclasses.field(default_factory=ReportSettings)
+
+    def updated(self, **fields: Any) -> RunConfig:
+        """This config with ``fields`` replaced: ``out`` or ``seed``, a stage's dict
+        (``search={"budget": 30}``) or a flat name of before the nesting (``budget=30``), as a
+        JSON config file has them; lists become tuples.
+
+        Raises:
+            RunError: a name that is none of these (``unknown fields [...]``), or a bad value.
+        """
+        flat, top = _flat_names(), {f.name for f in dataclasses.fields(self)} - set(_STAGES)
+        stages: dict[str, dict[str, Any]] = {}
+        direct: dict[str, Any] = {}
+        unknown: list[str] = []
+        for key, value in fields.items():
+            if key in _STAGES and isinstance(value, dict):
+                known = {f.name for f in dataclasses.fields(_STAGES[key])}
+                unknown += [f"{key}.{name}" for name in value if name not in known]
+                stages.setdefault(key, {}).update(value)
+            elif key in top:
+                direct[key] = value
+            elif key in flat:
+                stage, name = flat[key]
+                stages.setdefault(stage, {})[name] = value
+            else:
+                unknown.append(key)
+        if unknown:
+            raise RunError(f"unknown fields {sorted(unknown)}")
+        if "out" in direct:
+            direct["out"] = Path(direct["out"])
+        for stage, values in stages.items():
+            plain = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+            direct[stage] = dataclasses.replace(getattr(self, stage), **plain)
+        return dataclasses.replace(self, **direct)
+
+
+#: The stages' settings, by their field of :class:`RunConfig`.
+_STAGES: dict[str, type] = {
+    "collect": CollectSettings,
+    "train": TrainSettings,
+    "search": SearchSettings,
+    "report": ReportSettings,
+}
+
+
+@functools.cache
+def _flat_names() -> dict[str, tuple[str, str]]:
+    """Each stage field's flat name (its alias without ``--``) → (stage, field)."""
+    names = {}
+    for stage, settings in _STAGES.items():
+        for name, hint in typing.get_type_hints(settings, include_extras=True).items():
+            for option in getattr(hint, "__metadata__", ()):
+                for alias in getattr(option, "aliases", None) or ():
+                    names[alias.removeprefix("--").replace("-", "_")] = (stage, name)
+    return names
+
+
+#: The paper's PRISM (row 0 of the results' tables): the per-step turn, no perturbed frames.
+PAPER_PRISM: dict[str, dict[str, Any]] = {
+    "train": {"rotation_action": "delta"},
+    "collect": {"perturb_frames": 0},
+}
+#: The project's PRISM, beyond the paper (docs/results.md, "The rotation as a target orientation"):
+#: the target rotation and 32 perturbed frames per reach demonstration; every preset but
+#: paper-faithful trains it.
+PROJECT_PRISM: dict[str, dict[str, Any]] = {
+    "train": {"rotation_action": "target"},
+    "collect": {"perturb_frames": 32},
+}
+
+#: The paper's scale: 500k trajectories over the four sub-tasks, 150² images, 1000 designs, 50 at
+#: once, 500 reach / 200 manipulation episodes per design (here one number per design and task).
+_PAPER_SCALE = RunConfig(
+    out=Path("runs/paper"),
+    collect=CollectSettings(
+        tasks=TASKS, episodes=125_000, image_size=150, workers=50, backend="ray"
+    ),
+    train=TrainSettings(steps=500_000, batch_size=256, image_encoder="wide"),
+    search=SearchSettings(
+        task="all", budget=1000, parallel=50, episodes=200, top_k=10, top_k_episodes=500
+    ),
+)
+
+#: tiny (seconds: the experiments' tests), quick (the default), small and paper train PRISM as this
+#: project does (:data:`PROJECT_PRISM`); paper-faithful is the paper's scale with the paper's PRISM.
+PRESETS: dict[str, RunConfig] = {
+    # the numbers mean nothing; experiments A–D at --scale tiny start from it
+    "tiny": RunConfig(
+        out=Path("runs/tiny"),
+        collect=CollectSettings(episodes=16, image_size=32),
+        train=TrainSettings(steps=30, batch_size=16),
+        search=SearchSettings(budget=3, episodes=2, top_k=1, top_k_episodes=4),
+    ),
+    "quick": RunConfig(),
+    # the scale at which π_R met its reach targets (docs/results.md); not yet run end to end here:
+    # ~40 min estimated from its stages at that scale (collect 6, perturb 3, train 17, search ~10)
+    "small": RunConfig(
+        out=Path("runs/small"),
+        collect=CollectSettings(episodes=5000),
+        # 3x the 10 000 of the published A–D: 0.64 against 0.50 (results.md)
+        train=TrainSettings(steps=30_000),
+        search=SearchSettings(budget=20, episodes=24, top_k=3, top_k_episodes=64),
+    ),
+    "paper": _PAPER_SCALE,
+    "paper-faithful": _PAPER_SCALE.updated(out="runs/paper-faithful", **PAPER_PRISM),
+}
