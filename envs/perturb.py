@@ -18,10 +18,14 @@ like relabelled rollouts.
 
 The manipulation tasks (beyond the reach pass): the frames are drawn only from the phases in which a
 moved arm leaves a state the simulator could hold (``PHASES``): pick's approach and descent (the cube
-lies untouched on the table), place's carry (the cube moves with the closed hand) and close's way to
-the door (rise, over the door, down in front of it). The expert's active waypoint at each recorded
-step is found by replaying its plan on the recorded states (no simulation), and the label is its
-action towards that waypoint from the moved arm.
+lies untouched on the table), place's carry and insertion (the cube moves with the closed hand) and
+close's way to the door (rise, over the door, down in front of it). The expert's active waypoint at
+each recorded step is found by replaying its plan on the recorded states (no simulation). A
+one-frame policy cannot know the phase a state was drawn in, so the label is the expert's action
+towards the waypoint of the recorded state *nearest* the moved hand (its phase capped at the last
+one allowed): below the approach height above the cube that is the descent, not the approach.
+(Labelling with the drawn step's own phase, as the first version did, gave conflicting labels
+near the phase boundaries; docs/results.md, "π_R on the manipulation tasks".)
 """
 
 from __future__ import annotations
@@ -49,7 +53,7 @@ SOURCE = SOURCES[3]  # "expert-perturbed"
 PHASES: dict[str, tuple[int, ...]] = {
     "reach": (0,),  # goal
     "pick": (0, 1),  # approach, descend
-    "place": (0,),  # carry
+    "place": (0, 1),  # carry, insert
     "close": (0, 1, 2),  # rise, over-door, descend
 }
 HOLDING = frozenset({"place"})  # tasks whose perturbed hand carries the cube
@@ -122,15 +126,17 @@ def _reset_as_recorded(u: Any, group: h5py.Group, morph: Morphology) -> None:
         )
 
 
-def _active_waypoints(u: Any, expert: Any, qpos: np.ndarray) -> np.ndarray:
-    """The expert's active waypoint at each recorded step, replayed on the recorded states."""
-    active = []
+def _replayed(u: Any, expert: Any, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The expert's active waypoint and the hand's position at each recorded step, the plan
+    replayed on the recorded states."""
+    active, hands = [], []
     for q in qpos:
         u.data.qpos[:] = q
         u.forward()
         expert.act()
         active.append(expert._k)
-    return np.array(active)
+        hands.append(u.scene.ee_pos(u.data))
+    return np.array(active), np.array(hands)
 
 
 def perturbed_episode(
@@ -149,10 +155,11 @@ def perturbed_episode(
         u.data.mocap_pos[u.scene.goal_mocap] = goal[:3]
         expert.reset()
         steps, active = np.arange(len(qpos)), np.zeros(len(qpos), dtype=int)
+        hands = None
     else:
         _reset_as_recorded(u, group, morph)
         expert.reset()
-        active = _active_waypoints(u, expert, qpos)
+        active, hands = _replayed(u, expert, qpos)
         steps = np.flatnonzero(np.isin(active, PHASES[task]))
         if not len(steps):
             raise EnvConfigError(f"episode seed {group.attrs['seed']}: no step in {PHASES[task]}")
@@ -168,7 +175,11 @@ def perturbed_episode(
         )  # fmt: skip
         u.forward()
         u.controller.reset(u.data)
-        expert._k = int(active[t])
+        if hands is None:  # reach: one waypoint
+            expert._k = int(active[t])
+        else:
+            nearest = int(np.argmin(np.linalg.norm(hands - u.scene.ee_pos(u.data), axis=1)))
+            expert._k = min(int(active[nearest]), max(PHASES[task]))
         episode.add(u.observe(), expert.label(), u.data.qpos, u.data.qvel)
     return episode
 
