@@ -101,7 +101,9 @@ def held_out(
     """Pooled successes of a design on ``n`` episodes per task after the search's own episodes."""
     key = tuple(params[k] for k in LINKS)
     if key not in cache:
-        results = surrogate_results(cfg, Morphology.from_any(params), n, first=cfg.episodes)
+        # one design at a time: its episodes on as many workers as the search ran designs at once
+        wide = dataclasses.replace(cfg, workers=max(cfg.workers, cfg.parallel))
+        results = surrogate_results(wide, Morphology.from_any(params), n, first=cfg.episodes)
         k = sum(sum(r.successes) for r in results.values())
         total = sum(len(r.successes) for r in results.values())
         cache[key] = {
