@@ -29,6 +29,8 @@ PAPER_EPISODES: dict[str, int] = {spec.name: spec.paper_episodes for spec in mor
 #: (from ``--seed``, 0 by default), and a seed fixes the goal, object and door, so a surrogate scored
 #: from seed 0 would replay its own training episodes' tasks; evaluations start here instead.
 HELD_OUT_SEED = 1_000_000
+#: Onboard image side [px] where a run names none and no policy tells it (the expert): the paper's.
+DEFAULT_IMAGE_SIZE = 150
 
 
 class EvaluationError(OptimizeError):
@@ -92,7 +94,7 @@ def _run_batch(
     morph: tuple[float, ...],
     task: str,
     seeds: list[int],
-    image_size: int,
+    image_size: int | None,
     envs_per_worker: int,
     precision: str = "float32",
 ) -> list[tuple[int, bool, int, dict[str, float], dict[str, float]]]:
@@ -116,6 +118,7 @@ def _run_batch(
             load_policy(policy_path, precision=precision),  # type: ignore[arg-type]
         )
     env_id = morphgym.ENV_IDS[task]
+    image_size = image_size_for(image_size, policy)
     n = min(envs_per_worker, len(seeds))
     # A policy trained with target orientations runs in an env that reads them as such.
     rotation_action = "delta" if policy is None else policy.rotation_action
@@ -160,6 +163,14 @@ def _run_batch(
 _POLICIES: dict[tuple[str | None, str], Any] = {}
 
 
+def image_size_for(image_size: int | None, policy: Any) -> int:
+    """``image_size``, or when it is None the size ``policy`` (a ``prism.Policy``) was trained on
+    (:data:`DEFAULT_IMAGE_SIZE` without a policy): a stage reads the size back from the run."""
+    if image_size is not None:
+        return int(image_size)
+    return DEFAULT_IMAGE_SIZE if policy is None else int(policy.stats.image_size)
+
+
 def _start(env: Any, expert: Any, seed: int) -> dict[str, Any]:
     obs, info = env.reset(seed=seed)
     if expert is not None:
@@ -188,7 +199,8 @@ class EvalConfig:
         seed: first episode seed; episode k uses ``seed + k`` for every design.
         workers: processes (or Ray tasks); each loads the policy once. Results do not depend on it.
         envs_per_worker: envs stepped together per worker (the policy's batch).
-        image_size: onboard image side [px]; must match the policy's training data.
+        image_size: onboard image side [px]; must match the policy's training data. None (the
+            default): the size the policy was trained on (its ``stats.json``), 150 for the expert.
         backend: ``process`` (a local process pool, or this process when ``workers == 1``) or
             ``ray`` (one Ray task per chunk of seeds; joins the cluster of ``RAY_ADDRESS`` or starts
             a local Ray). Results do not depend on it.
@@ -202,7 +214,7 @@ class EvalConfig:
     seed: int = 0
     workers: int = 1
     envs_per_worker: int = 8
-    image_size: int = 150
+    image_size: int | None = None
     backend: Backend = "process"
     precision: Precision = "float32"
 

@@ -36,7 +36,7 @@ import morphgym
 from morphgym import BASE_LENGTHS, DELTA_RANGES, LINKS, Morphology, side_by_side
 from morphgym.constants import CONTROL_HZ, OVERVIEW_SIZE
 from optimize.errors import OptimizeError
-from optimize.evaluate import HELD_OUT_SEED, wilson_interval
+from optimize.evaluate import HELD_OUT_SEED, image_size_for, wilson_interval
 from optimize.pruning import cost_lines, total_env_steps, trial_costs
 from optimize.search import (
     TASK_GROUPS,
@@ -339,7 +339,7 @@ def replay(
             env = gym.make(
                 morphgym.ENV_IDS[task],
                 morph=morph,
-                image_size=scfg.image_size,
+                image_size=image_size_for(scfg.image_size, policy),
                 render_mode="rgb_array",
                 rotation_action="delta" if policy is None else policy.rotation_action,
             )
@@ -500,7 +500,7 @@ def _markdown(
         f"At the reset of each task (seed {scfg.seed}); one row per task ({', '.join(tasks)}); "
         "left the human design, right the best design; each as overview (480 × 640) | onboard "
         "camera (480 × 480, the view the policy sees at "
-        f"{scfg.image_size} × {scfg.image_size}).",
+        f"{_image_size(scfg)} × {_image_size(scfg)}).",
         "",
         "![human and best design, overview and onboard](designs.png)",
     ]
@@ -590,3 +590,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"magic report: {exc}", file=sys.stderr)
         return 2
     return 0
+
+
+def _image_size(scfg: SearchConfig) -> int:
+    """The onboard image side the search scored designs at (the policy's when it named none)."""
+    from prism import load_policy
+
+    named = scfg.image_size is not None or scfg.policy is None
+    return image_size_for(scfg.image_size, None if named else load_policy(scfg.policy))  # type: ignore[arg-type]

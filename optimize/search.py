@@ -102,7 +102,10 @@ class SearchConfig:
         int,
         tyro.conf.arg(help="sampler seed; episodes start at seed + 1e6 (held out from collection)"),
     ] = 0
-    image_size: Annotated[int, tyro.conf.arg(help="onboard image side; match the policy")] = 150
+    image_size: Annotated[
+        int | None,
+        tyro.conf.arg(help="onboard image side [px]; default: the policy's (150 for the expert)"),
+    ] = None
     workers: Annotated[int, tyro.conf.arg(help="evaluator workers per design")] = 1
     envs_per_worker: Annotated[
         int, tyro.conf.arg(help="envs stepped together per worker: the policy's batch")

@@ -29,6 +29,8 @@ def test_collect_train_evaluate(tmp_path):
     # four optimiser steps do not pick a cube: both episodes fail and run to the time limit
     assert result.successes == (False, False) and result.success_rate == 0.0
     assert result.steps == (MAX_EPISODE_STEPS, MAX_EPISODE_STEPS)
+    # no image size given: the one the policy was trained on (32), read back from the run
+    assert evaluate(str(run), None, "pick", episodes=2, envs_per_worker=2) == result
     fast = evaluate(
         str(run), None, "pick", episodes=2, image_size=32, envs_per_worker=2, precision="bfloat16"
     )
