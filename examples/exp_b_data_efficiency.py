@@ -80,7 +80,7 @@ def main() -> None:
     ax.set_ylim(0, min(1.05, max(0.25, 1.2 * top)))  # the curves, not the empty top of the axis
     ax.set_title(f"B. data efficiency, scale {scale.name!r}: mean gain {gain:+.1%}")
     ax.legend()
-    X.save_figure(fig, NAME)
+    X.save_figure(NAME, scale, fig)
 
 
 if __name__ == "__main__":

@@ -96,7 +96,7 @@ def main() -> None:
     ax.set_ylabel(f"reach success ({scale.eval_episodes} held-out episodes)")
     ax.set_ylim(0, 1.05)
     ax.set_title(f"C. privileged vs onboard objective, scale {scale.name!r}")
-    X.save_figure(fig, NAME)
+    X.save_figure(NAME, scale, fig)
 
 
 if __name__ == "__main__":

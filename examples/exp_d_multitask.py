@@ -95,7 +95,7 @@ def main() -> None:
         ax.set_ylim(0, 1.05)
         ax.set_title(f"{label} success per task")
     fig.suptitle(f"D. reach-only vs manipulation-optimised design, scale {scale.name!r}")
-    X.save_figure(fig, NAME)
+    X.save_figure(NAME, scale, fig)
 
 
 if __name__ == "__main__":

@@ -5,6 +5,8 @@ Each experiment works in ``runs/experiments/<scale>/`` and shares what it can wi
 searches, and the *targeted* policies π^T (PRISM trained on one design's demonstrations only). Every
 step skips work already on disk, so a rerun after a kill resumes and a second experiment reuses the
 first one's runs. Results go to ``docs/results/`` as ``<name>.json``, ``<name>.md`` and ``<name>.png``.
+Both folders, and the PRISM every run trains, are fields of the :class:`Scale` that the scripts'
+command line (:func:`parse_args`) returns and that the stages and outputs below take.
 
 Every evaluation here runs on *held-out* episode seeds (from :data:`HELD_OUT_SEED`), so no policy is
 scored on the initial states of its own demonstrations.
@@ -12,24 +14,33 @@ scored on the initial states of its own demonstrations.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
+import tyro
 
 from morphgym import LINKS, Morphology
+from optimize.errors import OptimizeError
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, evaluate
 from optimize.run_config import PAPER_PRISM, PRESETS, PROJECT_PRISM, RunConfig
+
+ScaleName = Literal["tiny", "small", "paper"]  # the keys of SCALES
+#: ``project`` is what made π_R work (beyond the paper), ``paper`` the paper's PRISM (row 0).
+PrismName = Literal["project", "paper"]
+#: PRISM's configuration in every run of the experiments, as :meth:`RunConfig.updated` takes it.
+PRISM_CONFIGS: dict[str, dict[str, Any]] = {"project": PROJECT_PRISM, "paper": PAPER_PRISM}
 
 
 @dataclasses.dataclass(frozen=True)
 class Scale:
-    """The numbers of one scale of the experiments (everything else is the same code).
+    """The numbers of one scale of the experiments (everything else is the same code), and where
+    its runs and results go and which PRISM they train (the command line's ``--runs``,
+    ``--results`` and ``--prism``; :func:`parse_args`).
 
     The base run, and every other run's data and training, start from ``magic run``'s preset of
     the same name (:attr:`preset`); the fields here are what only the experiments have.
@@ -53,11 +64,20 @@ class Scale:
     # episodes per design of the reach searches, where they differ from the preset's (which has one
     # number for all its tasks); None: the preset's
     reach_search_episodes: int | None = None
+    runs: Path = Path("runs/experiments")  # run folders: <runs>/<name>/... (see root)
+    results: Path = Path("docs/results")  # tables and figures
+    prism: PrismName = "project"  # PRISM's configuration in every run (PRISM_CONFIGS)
+
+    def __post_init__(self) -> None:
+        if self.name not in PRESETS:
+            raise OptimizeError(f"Scale: no preset {self.name!r}; valid: {sorted(PRESETS)}")
+        if self.prism not in PRISM_CONFIGS:
+            raise OptimizeError(f"Scale: prism {self.prism!r}; valid: {sorted(PRISM_CONFIGS)}")
 
     @property
     def preset(self) -> RunConfig:
-        """``magic run``'s preset of this name with ``--prism``'s PRISM."""
-        return PRESETS[self.name].updated(**PRISM_CONFIGS[PRISM])
+        """``magic run``'s preset of this name with :attr:`prism`'s PRISM."""
+        return PRESETS[self.name].updated(**PRISM_CONFIGS[self.prism])
 
     @property
     def base(self) -> RunConfig:
@@ -96,11 +116,13 @@ class Scale:
 
     @property
     def root(self) -> Path:
-        # The paper's PRISM trains other policies: they never share run folders with the default.
-        return RUNS / (self.name if PRISM == "project" else f"{self.name}-{PRISM}-prism")
+        """This scale's run folder: ``<runs>/<name>``, ``<runs>/<name>-paper-prism`` for the
+        paper's PRISM (it trains other policies: they never share run folders with the default)."""
+        suffix = "" if self.prism == "project" else f"-{self.prism}-prism"
+        return self.runs / f"{self.name}{suffix}"
 
 
-SCALES: dict[str, Scale] = {
+SCALES: dict[ScaleName, Scale] = {
     # Seconds: for the tests and a first look; the numbers mean nothing.
     "tiny": Scale(
         name="tiny",
@@ -140,36 +162,34 @@ SCALES: dict[str, Scale] = {
     ),
 }
 
-RUNS = Path("runs/experiments")  # run folders: <RUNS>/<scale>/...
-RESULTS = Path("docs/results")  # tables and figures
-#: PRISM's configuration in every run of the experiments (``--prism``), as
-#: :meth:`RunConfig.updated` takes it: ``project`` is what made π_R work (beyond the paper), ``paper``
-#: the paper's PRISM (row 0).
-PRISM_CONFIGS: dict[str, dict[str, Any]] = {"project": PROJECT_PRISM, "paper": PAPER_PRISM}
-PRISM = "project"
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentArgs:
+    """The experiment scripts' command line; :meth:`chosen` is the scale it names."""
+
+    scale: Annotated[ScaleName, tyro.conf.arg(help="the scale of every run (SCALES)")] = "small"
+    runs: Annotated[Path, tyro.conf.arg(help="run folders: <runs>/<scale>/...")] = Scale.runs
+    results: Annotated[Path, tyro.conf.arg(help="tables and figures")] = Scale.results
+    prism: Annotated[
+        PrismName,
+        tyro.conf.arg(
+            help="project (target rotation, perturbed reach frames) or paper (the paper's PRISM; "
+            "its runs go to <scale>-paper-prism/)"
+        ),
+    ] = Scale.prism
+
+    def chosen(self) -> Scale:
+        """``SCALES[scale]`` with these run folders, result folder and PRISM."""
+        return dataclasses.replace(
+            SCALES[self.scale], runs=self.runs, results=self.results, prism=self.prism
+        )
 
 
-def parse_args(doc: str | None) -> Scale:
-    """The experiment scripts' command line: ``--scale``, ``--prism``, ``--runs``, ``--results``."""
-    global RUNS, RESULTS, PRISM
-    parser = argparse.ArgumentParser(
-        description=(doc or "").split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter
-    )
-    parser.add_argument("--scale", default="small", choices=sorted(SCALES), help="default: small")
-    parser.add_argument("--runs", type=Path, default=RUNS, help=f"run folders (default: {RUNS})")
-    parser.add_argument(
-        "--results", type=Path, default=RESULTS, help=f"tables and figures (default: {RESULTS})"
-    )
-    parser.add_argument(
-        "--prism",
-        default=PRISM,
-        choices=sorted(PRISM_CONFIGS),
-        help="project (default: target rotation, perturbed reach frames) or paper (the paper's "
-        "PRISM; its runs go to <scale>-paper-prism/)",
-    )
-    args = parser.parse_args()
-    RUNS, RESULTS, PRISM = args.runs, args.results, args.prism
-    return SCALES[args.scale]
+def parse_args(doc: str | None, args: Sequence[str] | None = None) -> Scale:
+    """The experiment scripts' command line (:class:`ExperimentArgs`; ``args``, by default
+    ``sys.argv[1:]``) as the scale it names. ``--help`` shows ``doc``'s first paragraph."""
+    description = (doc or "").split("\n\n")[0]
+    return tyro.cli(ExperimentArgs, args=args, description=description).chosen()
 
 
 # ----------------------------------------------------------------------------------- the stages
@@ -368,8 +388,9 @@ def data_for(sizes: Sequence[int], rates: Sequence[float], target: float) -> flo
 def write_result(
     name: str, scale: Scale, table: Iterable[dict[str, Any]], columns: Sequence[str], **extra: Any
 ) -> Path:
-    """Writes ``docs/results/<name>.json`` and ``<name>.md`` (a table) and returns the md path."""
-    RESULTS.mkdir(parents=True, exist_ok=True)
+    """Writes ``<name>.json`` and ``<name>.md`` (a table) to ``scale.results`` (``docs/results/``
+    by default) and returns the md path."""
+    scale.results.mkdir(parents=True, exist_ok=True)
     rows = list(table)
     payload = {
         "experiment": name,
@@ -378,13 +399,13 @@ def write_result(
         "rows": rows,
         **extra,
     }
-    (RESULTS / f"{name}.json").write_text(json.dumps(payload, indent=1, default=_jsonable))
+    (scale.results / f"{name}.json").write_text(json.dumps(payload, indent=1, default=_jsonable))
     lines = [
         f"| {' | '.join(columns)} |",
         f"|{'|'.join('---' for _ in columns)}|",
         *(f"| {' | '.join(_cell(row.get(c)) for c in columns)} |" for row in rows),
     ]
-    md = RESULTS / f"{name}.md"
+    md = scale.results / f"{name}.md"
     md.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return md
@@ -422,10 +443,10 @@ def lengths_cm(design: Morphology) -> list[float]:
     return [lengths[k] * 100 for k in LINKS]
 
 
-def save_figure(fig: Any, name: str) -> Path:
-    """Saves a matplotlib ``Figure`` as ``docs/results/<name>.png``."""
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / f"{name}.png"
+def save_figure(name: str, scale: Scale, fig: Any) -> Path:
+    """Saves a matplotlib ``Figure`` as ``<name>.png`` in ``scale.results`` (``docs/results/``)."""
+    scale.results.mkdir(parents=True, exist_ok=True)
+    path = scale.results / f"{name}.png"
     fig.savefig(path, dpi=110, bbox_inches="tight")
     print(f"experiments: wrote {path}")
     return path

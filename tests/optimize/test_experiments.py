@@ -1,11 +1,13 @@
 """The experiment machinery of ``optimize.experiments`` and the four scripts under ``examples/``."""
 
+import dataclasses
 import json
 import math
 import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import get_args
 
 import pytest
 
@@ -84,31 +86,38 @@ def test_base_run_is_the_preset_on_reach(name):
     assert base.train == PRESETS[name].train
 
 
-def test_the_papers_prism_is_one_flag_away(monkeypatch, tmp_path):
+def test_the_papers_prism_is_one_flag_away(tmp_path):
     """``--prism paper`` trains the paper's PRISM in run folders of its own; the default trains the
     project's (target rotation, perturbed reach frames)."""
-    for name in ("PRISM", "RUNS", "RESULTS"):  # parse_args sets them; restored after the test
-        monkeypatch.setattr(X, name, getattr(X, name))
-    tiny = X.SCALES["tiny"]
-    monkeypatch.setattr(sys, "argv", ["exp", "--scale", "tiny", "--runs", str(tmp_path)])
-    assert X.parse_args(None) == tiny and X.PRISM == "project"
+    tiny = X.parse_args(None, ["--scale", "tiny", "--runs", str(tmp_path)])
+    assert tiny == dataclasses.replace(X.SCALES["tiny"], runs=tmp_path) and tiny.prism == "project"
     cfg = tiny.base
     assert cfg.out == tmp_path / "tiny" / "base"
     assert (cfg.train.rotation_action, cfg.collect.perturb_frames) == ("target", 32)
     assert tiny.root == tmp_path / "tiny"
-    monkeypatch.setattr(sys, "argv", ["exp", "--scale", "tiny", "--prism", "paper"])
-    X.parse_args(None)
-    cfg = tiny.base.updated(train={"steps": 7})
+    paper = X.parse_args(None, ["--scale", "tiny", "--prism", "paper"])
+    cfg = paper.base.updated(train={"steps": 7})
     assert (cfg.train.rotation_action, cfg.collect.perturb_frames, cfg.train.steps) == (
         "delta",
         0,
         7,
     )
-    assert tiny.root.name == "tiny-paper-prism"
+    assert paper.root == Path("runs/experiments/tiny-paper-prism")
+    assert paper.results == Path("docs/results")
+
+
+def test_the_command_line_names_every_scale_and_refuses_others(capsys):
+    """``--scale`` offers exactly the keys of SCALES; an unknown value exits with tyro's usage
+    error naming it."""
+    assert set(get_args(X.ScaleName)) == set(X.SCALES)
+    with pytest.raises(SystemExit) as exit_info:
+        X.parse_args(None, ["--scale", "huge"])
+    assert exit_info.value.code == 2
+    assert "huge" in capsys.readouterr().err
 
 
 @pytest.mark.slow
-def test_experiment_scripts_write_their_results(tmp_path, monkeypatch):
+def test_experiment_scripts_write_their_results(tmp_path):
     """Each example script at the tiny scale writes its table, numbers and figure, and a second
     experiment reuses the first one's base run instead of redoing it."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -145,9 +154,8 @@ def test_experiment_scripts_write_their_results(tmp_path, monkeypatch):
 
     # Evaluations are kept beside the policy: C's score of the human design is A's, read back; a
     # changed checkpoint is evaluated afresh.
-    monkeypatch.setattr(X, "RUNS", tmp_path / "runs")
     scale, policy, human = (
-        X.SCALES["tiny"],
+        X.parse_args(None, args),
         tmp_path / "runs/tiny/base/policy",
         Morphology.human(),
     )
