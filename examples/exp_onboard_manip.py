@@ -6,14 +6,16 @@ from ``--eval-seed``, 10⁶ by default) of the human design, per task. Every sta
 disk (``--runs``); the data are collected once and shared by the arms.
 
 Row 0 (``paper``) is the paper's PRISM. The other arms carry the levers that made π_R work on reach
-(docs/results.md, "The rotation as a target orientation"): the target rotation, the perturbed reach
-frames (reach only: a perturbed held cube would float) and more optimiser steps. ``--seeds 0 1`` adds
-training seeds.
+(docs/results.md, "The rotation as a target orientation"): the target rotation, the perturbed
+frames (``perturb-32-*``: reach only; ``perturb-all-*``: every task, the manipulation tasks' before
+contact, morphgym.perturb) and more optimiser steps. ``--seeds 0 1`` adds training seeds.
+``DEFAULT_ARM`` (``perturb-all-target-3x``) got π_R 0.16 and 0.29 pooled over pick, place and close
+on training seeds 0 and 1 (docs/results.md, "Perturbed frames on the manipulation tasks").
 
 Time here (2 cores, measured 2026-12-17): ``small`` collects 4 × 300 demonstrations in ~8.5 min
-(once; the perturbed reach frames 0.5 min more), trains 6000 steps in ~7 min an arm (``*-3x``: ~20
-min) and evaluates 4 tasks × 2 branches × 64 episodes in ~5 min an arm: ≈ 35 min for the default two
-arms. ``tiny`` (the tests) takes about three minutes.
+(once; the perturbed frames ~0.5 min a task more), trains 6000 steps in ~7 min an arm (``*-3x``:
+~30 min) and evaluates 4 tasks × 2 branches × 64 episodes in ~5 min an arm: ≈ 60 min for the
+default two arms. ``tiny`` (the tests) takes about three minutes.
 
     python examples/exp_onboard_manip.py --scale small
     python examples/exp_onboard_manip.py --scale small --arms paper target-rot target-3x --seeds 0 1
@@ -70,7 +72,8 @@ SCALES = {
 }
 
 #: The arms: row 0 is the paper's PRISM; ``rotation_action`` and ``steps_factor`` change the
-#: training, ``perturb_frames`` adds perturbed reach frames (``magic run --perturb-frames``).
+#: training, ``perturb_frames`` adds perturbed frames to the ``perturb_tasks`` (reach unless named;
+#: ``magic run --perturb-frames``).
 ARMS: dict[str, dict[str, Any]] = {
     "paper": {},
     "target-rot": {"rotation_action": "target"},
@@ -91,7 +94,7 @@ ARMS: dict[str, dict[str, Any]] = {
     },
 }
 #: The configuration the project runs (magic run's quick preset on these four tasks).
-DEFAULT_ARM = "perturb-32-target"
+DEFAULT_ARM = "perturb-all-target-3x"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,7 +103,7 @@ class Args:
 
     scale: Annotated[
         Literal["tiny", "small"],
-        tyro.conf.arg(help="tiny (the tests, ~3 min) or small (experiment D's, ~35 min)"),
+        tyro.conf.arg(help="tiny (the tests, ~3 min) or small (experiment D's, ~60 min)"),
     ] = "small"
     arms: Annotated[tuple[str, ...], tyro.conf.arg(help=f"arms to run, of {list(ARMS)}")] = (
         "paper",
@@ -121,7 +124,7 @@ class Args:
 
 
 def data_folders(arm: str, root: Path, scale: Scale, workers: int) -> tuple[list[Path], float]:
-    """The four tasks' demonstrations (plus the arm's perturbed reach frames), collected or
+    """The four tasks' demonstrations (plus the arm's perturbed frames), collected or
     resumed in ``root/data``; and their wall [s] as the stages recorded it."""
     cfg = RunConfig(
         out=root,

@@ -53,7 +53,7 @@ class CollectSettings:
         _arg(
             "tasks whose demonstrations get perturbed frames (of --collect.tasks)", "perturb_tasks"
         ),
-    ] = ("reach",)
+    ] = TASKS  # π_R manipulation 0.05 -> 0.16 / 0.29 with them (docs/results.md, 2026-12-17)
     image_size: Annotated[
         int, _arg("onboard image side [px] of the data and the search (paper: 150)", "image_size")
     ] = 64
@@ -197,11 +197,11 @@ PAPER_PRISM: dict[str, dict[str, Any]] = {
     "collect": {"perturb_frames": 0},
 }
 #: The project's PRISM, beyond the paper (docs/results.md, "The rotation as a target orientation"):
-#: the target rotation and 32 perturbed frames per reach demonstration; every preset but
+#: the target rotation and 32 perturbed frames per demonstration of every task; every preset but
 #: paper-faithful trains it.
 PROJECT_PRISM: dict[str, dict[str, Any]] = {
     "train": {"rotation_action": "target"},
-    "collect": {"perturb_frames": 32},
+    "collect": {"perturb_frames": 32, "perturb_tasks": TASKS},
 }
 
 #: The paper's scale: 500k trajectories over the four sub-tasks, 150² images, 1000 designs, 50 at
