@@ -141,6 +141,9 @@ def test_experiment_scripts_write_their_results(tmp_path):
         for row in result["rows"]:
             rates = [v for k, v in row.items() if k.startswith("π") and isinstance(v, float)]
             assert rates and all(0.0 <= v <= 1.0 for v in rates), row
+            # each rate is k of the scale's held-out episodes (4 at tiny), not some other count
+            n = result["scale"]["eval_episodes"]
+            assert all(abs(v * n - round(v * n)) < 1e-9 for v in rates), (n, row)
     c = json.loads((tmp_path / "out" / "c_privileged_objective.json").read_text())
     assert [r["design"] for r in c["rows"]] == ["π_R-optimised", "π_P-optimised", "human"]
     # the reach goal's occlusion rate from the design's quality sheet (kept in the run folder)
