@@ -23,9 +23,14 @@ close's way to the door (rise, over the door, down in front of it). The expert's
 each recorded step is found by replaying its plan on the recorded states (no simulation). A
 one-frame policy cannot know the phase a state was drawn in, so the label is the expert's action
 towards the waypoint of the recorded state *nearest* the moved hand (its phase capped at the last
-one allowed): below the approach height above the cube that is the descent, not the approach.
-(Labelling with the drawn step's own phase, as the first version did, gave conflicting labels
-near the phase boundaries; docs/results.md, "π_R on the manipulation tasks".)
+one allowed, ``labels="nearest"``): below the approach height above the cube that is the
+descent, not the approach. With ``labels="next"`` a frame whose hand has reached the last drawn
+phase's waypoint, as the expert judges it (within its tolerances), takes the phase after it, as the
+expert itself would move on: pick's grasp, place's release, close's first push. A hand at the
+release point holding the cube is then told to open, as the demonstrations tell it there, not to
+go on inserting with closed fingers. (Labelling with the drawn step's own phase, as the first
+version did, gave conflicting labels near the phase boundaries; docs/results.md, "Perturbed frames
+on the manipulation tasks".)
 """
 
 from __future__ import annotations
@@ -36,7 +41,7 @@ import json
 import multiprocessing as mp
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import h5py
 import numpy as np
@@ -57,6 +62,14 @@ PHASES: dict[str, tuple[int, ...]] = {
     "close": (0, 1, 2),  # rise, over-door, descend
 }
 HOLDING = frozenset({"place"})  # tasks whose perturbed hand carries the cube
+#: How a frame's phase is chosen (``PerturbConfig.labels``): the nearest recorded state's phase,
+#: capped at the last of ``PHASES`` (``nearest``); with ``next`` the phase after that one where the
+#: hand has reached its waypoint.
+LABELS = ("nearest", "next")
+#: Tasks whose ``next`` label starts within the next waypoint's tolerances: place's release is
+#: at the insertion point, and letting go within its 5 cm leaves the cube inside the 24 cm
+#: cabinet, as the expert's own release would (pick's grasp would close above the cube).
+LENIENT_NEXT = frozenset({"place"})
 #: Lowest ee above the table for a perturbed frame [m]: pick's grasp point sits ~2 cm above it.
 MIN_HEIGHT = {"reach": 0.05, "pick": 0.01, "place": 0.05, "close": 0.05}
 
@@ -73,6 +86,14 @@ class PerturbConfig:
     ] = 0.2
     seed: Annotated[int, tyro.conf.arg(help="seed of the draws (with each episode's seed)")] = 0
     workers: Annotated[int, tyro.conf.arg(help="parallel worker processes")] = 1
+    labels: Annotated[
+        Literal["nearest", "next"],
+        tyro.conf.arg(
+            help="manipulation labels: the nearest recorded state's phase capped at the last "
+            "drawn phase (nearest), or the phase after it where the hand reached that phase's "
+            "waypoint (next: grasp, release, push)"
+        ),
+    ] = "nearest"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "data", Path(self.data))
@@ -83,6 +104,8 @@ class PerturbConfig:
             )
         if not (np.isfinite(self.joints) and 0 < self.joints <= 1.0):
             raise EnvConfigError(f"joints must lie in (0, 1] rad, got {self.joints}")
+        if self.labels not in LABELS:
+            raise EnvConfigError(f"labels must be one of {LABELS}, got {self.labels!r}")
         if self.out.resolve() == self.data.resolve():
             raise EnvConfigError(
                 f"out {str(self.out)!r} is the source folder; write the perturbed shards apart"
@@ -91,7 +114,12 @@ class PerturbConfig:
     def key(self) -> dict[str, Any]:
         """The settings that define the frames; a rerun into the same folder must match."""
         return {"data": str(self.data.resolve()), "frames": self.frames, "joints": self.joints,
-                "seed": self.seed}  # fmt: skip
+                "seed": self.seed, "labels": self.labels}  # fmt: skip
+
+    def matches(self, stored: dict[str, Any]) -> bool:
+        """Whether a ``perturb.json`` config was written with these settings (one written before
+        ``labels`` existed had the ``nearest`` labels)."""
+        return {"labels": "nearest", **stored} == self.key()
 
 
 _WORKER: dict[str, Any] = {}
@@ -139,8 +167,22 @@ def _replayed(u: Any, expert: Any, qpos: np.ndarray) -> tuple[np.ndarray, np.nda
     return np.array(active), np.array(hands)
 
 
+def _moves_on(expert: Any, task: str) -> bool:
+    """Whether a hand in the last drawn phase takes the next one (``labels="next"``): where it has
+    reached that phase's waypoint as the expert judges it; for the tasks of ``LENIENT_NEXT``,
+    where it is within the next waypoint's own tolerances."""
+    last = max(PHASES[task])
+    return expert.reached(expert.plan[last + 1 if task in LENIENT_NEXT else last])
+
+
 def perturbed_episode(
-    env: Any, expert: Any, group: h5py.Group, frames: int, joints: float, rng: np.random.Generator
+    env: Any,
+    expert: Any,
+    group: h5py.Group,
+    frames: int,
+    joints: float,
+    rng: np.random.Generator,
+    labels: str = "nearest",
 ) -> Episode:
     """``frames`` expert-labelled states near the recorded episode ``group`` of a shard."""
     from morphgym.mjcf import mjcf_sha1
@@ -163,6 +205,7 @@ def perturbed_episode(
         steps = np.flatnonzero(np.isin(active, PHASES[task]))
         if not len(steps):
             raise EnvConfigError(f"episode seed {group.attrs['seed']}: no step in {PHASES[task]}")
+    last = max(PHASES[task])
     episode = Episode(task, int(group.attrs["seed"]), morph.to_array(), mjcf_sha1(morph, task))
     episode.source, episode.success = SOURCE, True
     for t in steps[rng.integers(0, len(steps), size=frames)]:
@@ -179,7 +222,9 @@ def perturbed_episode(
             expert._k = int(active[t])
         else:
             nearest = int(np.argmin(np.linalg.norm(hands - u.scene.ee_pos(u.data), axis=1)))
-            expert._k = min(int(active[nearest]), max(PHASES[task]))
+            expert._k = min(int(active[nearest]), last)
+            if labels == "next" and expert._k == last and _moves_on(expert, task):
+                expert._k += 1  # grasp, release, push
         episode.add(u.observe(), expert.label(), u.data.qpos, u.data.qvel)
     return episode
 
@@ -209,7 +254,15 @@ def perturb_shard(cfg_key: dict[str, Any], source: str, out: str) -> dict[str, A
                 raise EnvConfigError(f"{source}: episode {name} is not a {task} episode")
             rng = np.random.default_rng([cfg_key["seed"], int(group.attrs["seed"]), 0x9E27])
             episodes.append(
-                perturbed_episode(env, expert, group, cfg_key["frames"], cfg_key["joints"], rng)
+                perturbed_episode(
+                    env,
+                    expert,
+                    group,
+                    cfg_key["frames"],
+                    cfg_key["joints"],
+                    rng,
+                    cfg_key.get("labels", "nearest"),
+                )
             )
     stats = {"source": Path(source).name, "episodes": len(episodes),
              "frames": sum(len(e) for e in episodes), "wall_s": time.perf_counter() - t0}  # fmt: skip
@@ -225,7 +278,7 @@ def perturb(cfg: PerturbConfig) -> dict[str, Any]:
     _task_of(str(read_shard_attrs(sources[0]).get("env_id", "")))  # one of the four tasks
     cfg.out.mkdir(parents=True, exist_ok=True)
     meta = cfg.out / "perturb.json"
-    if meta.exists() and json.loads(meta.read_text())["config"] != cfg.key():
+    if meta.exists() and not cfg.matches(json.loads(meta.read_text())["config"]):
         raise EnvConfigError(
             f"{str(cfg.out)!r} holds frames of other settings {json.loads(meta.read_text())}; "
             "choose another out"

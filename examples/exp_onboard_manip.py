@@ -41,7 +41,7 @@ from matplotlib.figure import Figure
 from morphgym import TASKS, Morphology
 from optimize import experiments as X
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, evaluate, wilson_interval
-from optimize.run import StageTimer, collect_stage, perturbed_tasks
+from optimize.run import StageTimer, collect_stage, perturb_stage_name, perturbed_tasks
 from optimize.run_config import CollectSettings, RunConfig
 from prism import PRISMConfig, PrismDataset
 
@@ -92,6 +92,14 @@ ARMS: dict[str, dict[str, Any]] = {
         "perturb_tasks": TASKS,
         "steps_factor": 3,
     },
+    # the same with the phase after the last drawn one allowed as a label (grasp, release, push)
+    "perturb-next-target-3x": {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": TASKS,
+        "perturb_labels": "next",
+        "steps_factor": 3,
+    },
 }
 #: The configuration the project runs (magic run's quick preset on these four tasks).
 DEFAULT_ARM = "perturb-all-target-3x"
@@ -135,6 +143,7 @@ def data_folders(arm: str, root: Path, scale: Scale, workers: int) -> tuple[list
             workers=workers,
             perturb_frames=ARMS[arm].get("perturb_frames", 0),
             perturb_tasks=ARMS[arm].get("perturb_tasks", ("reach",)),
+            perturb_labels=ARMS[arm].get("perturb_labels", "nearest"),
         ),
     )
     log: dict[str, Any] = {}
@@ -143,7 +152,9 @@ def data_folders(arm: str, root: Path, scale: Scale, workers: int) -> tuple[list
     saved = json.loads(walls.read_text()) if walls.exists() else {}
     saved |= {stage: row["wall_s"] for stage, row in log.items()}
     walls.write_text(json.dumps(saved, indent=1))
-    stages = [f"collect/{t}" for t in TASKS] + [f"perturb/{t}" for t in perturbed_tasks(cfg)]
+    stages = [f"collect/{t}" for t in TASKS] + [
+        perturb_stage_name(cfg, t) for t in perturbed_tasks(cfg)
+    ]
     return folders, sum(saved.get(s, 0.0) for s in stages)
 
 

@@ -118,28 +118,41 @@ def perturbed_tasks(cfg: RunConfig) -> list[str]:
     return [t for t in settings.tasks if t in settings.perturb_tasks]
 
 
+def perturbed_folder(cfg: RunConfig, task: str) -> Path:
+    """Where the task's perturbed frames go: ``data/<task>-perturbed``, with ``-next`` for the
+    ``next`` labels, so that runs of either labelling can share one data folder."""
+    labels = cfg.collect.perturb_labels
+    return cfg.out / "data" / (f"{task}-perturbed" + ("" if labels == "nearest" else f"-{labels}"))
+
+
+def perturb_stage_name(cfg: RunConfig, task: str) -> str:
+    """The stage's name in ``run.json``: ``perturb/<task>`` (``perturb/<task>-next``)."""
+    return "perturb/" + perturbed_folder(cfg, task).name.replace("-perturbed", "")
+
+
 def perturb_stage(cfg: RunConfig, task: str, timer: StageTimer) -> Path:
     """Expert-labelled states near the task's demonstrations (``magic perturb``); resumes."""
     from morphgym.dataset import shard_paths
     from morphgym.perturb import PerturbConfig, perturb
 
-    data, out = cfg.out / "data" / task, cfg.out / "data" / f"{task}-perturbed"
+    data, out = cfg.out / "data" / task, perturbed_folder(cfg, task)
     pcfg = PerturbConfig(
         data=data,
         out=out,
         frames=cfg.collect.perturb_frames,
         seed=cfg.seed,
         workers=cfg.collect.workers,
+        labels=cfg.collect.perturb_labels,
     )
     meta = out / "perturb.json"
     if meta.exists():
         done = json.loads(meta.read_text())
-        if done["config"] == pcfg.key() and done["shards"] == len(shard_paths(data)):
+        if pcfg.matches(done["config"]) and done.get("shards") == len(shard_paths(data)):
             print(f"run: perturb {task}: {done['frames']} frames already in {out}, skipping")
             return out
     t0 = time.perf_counter()
     summary = perturb(pcfg)
-    timer(f"perturb/{task}", time.perf_counter() - t0, frames=summary.get("frames"))
+    timer(perturb_stage_name(cfg, task), time.perf_counter() - t0, frames=summary.get("frames"))
     return out
 
 
@@ -221,7 +234,7 @@ def run(
         collect_stage(cfg, timer)
         if "collect" in stages
         else [cfg.out / "data" / t for t in cfg.collect.tasks]
-        + [cfg.out / "data" / f"{t}-perturbed" for t in perturbed_tasks(cfg)]
+        + [perturbed_folder(cfg, t) for t in perturbed_tasks(cfg)]
     )
     policy = train_stage(cfg, folders, timer) if "train" in stages else cfg.out / "policy"
     search_dir = search_stage(cfg, policy, timer) if "search" in stages else cfg.out / "search"

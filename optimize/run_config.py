@@ -54,6 +54,15 @@ class CollectSettings:
             "tasks whose demonstrations get perturbed frames (of --collect.tasks)", "perturb_tasks"
         ),
     ] = TASKS  # π_R manipulation 0.05 -> 0.16 / 0.29 with them (docs/results.md, 2026-12-17)
+    perturb_labels: Annotated[
+        Literal["nearest", "next"],
+        _arg(
+            "phase of a perturbed manipulation frame's label: the nearest recorded state's, capped "
+            "at the last drawn phase (nearest), or the phase after it where the hand reached "
+            "that phase's waypoint (next; morphgym.perturb)",
+            "perturb_labels",
+        ),
+    ] = "nearest"
     image_size: Annotated[
         int, _arg("onboard image side [px] of the data and the search (paper: 150)", "image_size")
     ] = 64

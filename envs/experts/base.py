@@ -100,13 +100,8 @@ class Expert(abc.ABC):
     # ------------------------------------------------------------------ acting
     def act(self, obs: dict[str, Any] | None = None) -> np.ndarray:
         """The next action (8,) float32 in the env's format."""
-        env = self.env
         wp = self.plan[min(self._k, len(self.plan) - 1)]
-        ee_pos = env.scene.ee_pos(env.data)
-        ee_quat = env.scene.ee_quat(env.data)
-        reached = (
-            np.linalg.norm(wp.pos - ee_pos) < wp.tol and quat_angle(ee_quat, wp.quat) < wp.angle_tol
-        )
+        reached = self.reached(wp)
         if self._k < len(self.plan):
             self._steps_on += 1
             self._held = self._held + 1 if reached else self._held
@@ -119,6 +114,14 @@ class Expert(abc.ABC):
         self.check_grasp()
         wp = self.plan[min(self._k, len(self.plan) - 1)]
         return self._action_towards(wp)
+
+    def reached(self, wp: Waypoint) -> bool:
+        """Whether the measured ee is within the waypoint's position and angle tolerances."""
+        env = self.env
+        ee_pos, ee_quat = env.scene.ee_pos(env.data), env.scene.ee_quat(env.data)
+        return bool(
+            np.linalg.norm(wp.pos - ee_pos) < wp.tol and quat_angle(ee_quat, wp.quat) < wp.angle_tol
+        )
 
     def label(self) -> np.ndarray:
         """The action (8,) towards the active waypoint from the current state, without advancing

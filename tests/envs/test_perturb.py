@@ -139,3 +139,31 @@ def test_manipulation_frames_leave_the_scene_as_it_was(task, tmp_path):
             np.testing.assert_allclose(ep["object"][:, :3], ep["ee"], atol=0.02)
         if task == "close":  # the door is where the demonstration left it, the hand off it
             assert np.all(fingers == 0.0) and not ep["contact"][:, 0].any()
+
+
+def test_next_labels_release_the_cube_at_the_insertion_point(tmp_path):
+    """``labels="next"`` draws the same states and changes only the labels of frames whose hand is
+    within the release's 5 cm of the insertion point: there it is told to open, where ``nearest``
+    keeps it closed and inserting; a rerun with the other labelling into that folder is refused."""
+    data = tmp_path / "place"
+    collect(CollectConfig(task="place", episodes=2, morph="random", out=data, image_size=SIZE))
+    near, nxt = tmp_path / "near", tmp_path / "next"
+    perturb(PerturbConfig(data=data, out=near, frames=48, joints=0.05))
+    perturb(PerturbConfig(data=data, out=nxt, frames=48, joints=0.05, labels="next"))
+    opened_frames = 0
+    for demo, a, b in zip(episodes(data), episodes(near), episodes(nxt), strict=True):
+        np.testing.assert_array_equal(a["qpos"], b["qpos"])
+        opened = b["actions"][:, 7] == 1.0
+        assert not (a["actions"][:, 7] == 1.0).any()
+        np.testing.assert_array_equal(a["actions"][~opened], b["actions"][~opened])
+        released = demo["ee"][demo["actions"][:, 7] == 1.0][0]  # the hand where it lets go
+        assert np.linalg.norm(b["ee"][opened] - released, axis=1).max(initial=0) < 0.05 + 0.012
+        opened_frames += opened.sum()
+    assert opened_frames > 0
+    with pytest.raises(EnvConfigError, match="other settings"):
+        perturb(PerturbConfig(data=data, out=near, frames=48, joints=0.05, labels="next"))
+    meta = near / "perturb.json"  # written before ``labels`` existed: those were ``nearest``
+    stored = json.loads(meta.read_text())
+    del stored["config"]["labels"]
+    meta.write_text(json.dumps(stored))
+    assert perturb(PerturbConfig(data=data, out=near, frames=48, joints=0.05))["frames"] == 96
