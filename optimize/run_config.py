@@ -59,8 +59,7 @@ class CollectSettings:
         _arg(
             "phase of a perturbed manipulation frame's label: the nearest recorded state's, capped "
             "at the last drawn phase (nearest), or the phase after it where the hand reached "
-            "that phase's waypoint (next; morphgym.perturb)",
-            "perturb_labels",
+            "that phase's waypoint (next; morphgym.perturb)"
         ),
     ] = "nearest"
     image_size: Annotated[
