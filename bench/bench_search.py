@@ -40,7 +40,7 @@ from typing import Any
 import optuna
 
 from morphgym import LINKS, Morphology
-from optimize.evaluate import wilson_interval
+from optimize.evaluate import EvalConfig, wilson_interval
 from optimize.search import SearchConfig, run_study, surrogate_results
 
 ROOT = Path(__file__).resolve().parent
@@ -102,7 +102,8 @@ def held_out(
     key = tuple(params[k] for k in LINKS)
     if key not in cache:
         # one design at a time: its episodes on as many workers as the search ran designs at once
-        wide = dataclasses.replace(cfg, workers=max(cfg.workers, cfg.parallel))
+        workers = max(cfg.eval.workers, cfg.parallel)
+        wide = dataclasses.replace(cfg, eval=dataclasses.replace(cfg.eval, workers=workers))
         results = surrogate_results(wide, Morphology.from_any(params), n, first=cfg.episodes)
         k = sum(sum(r.successes) for r in results.values())
         total = sum(len(r.successes) for r in results.values())
@@ -129,7 +130,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         episodes=args.episodes,
         min_resource=args.min_resource,
         reduction_factor=args.reduction_factor,
-        image_size=args.image_size,
+        eval=EvalConfig(image_size=args.image_size),
         seed=args.seed,
     )
     searches: dict[str, dict[str, Any]] = {}

@@ -11,13 +11,15 @@ import concurrent.futures as cf
 import dataclasses
 import math
 import multiprocessing as mp
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
+import tyro
 
 import morphgym
 from morphgym.morphology import MorphLike, Morphology
 from optimize.errors import OptimizeError
+from optimize.flags import flag
 
 Mode = Literal["onboard", "privileged", "expert"]
 Backend = Literal["process", "ray"]
@@ -207,16 +209,32 @@ class EvalConfig:
         precision: ``float32`` or ``bfloat16`` image convolutions (``prism.Policy``): bfloat16
             convolutions are ~2× faster on CPUs with native bfloat16 and change individual
             episodes, not the success rate beyond the noise (docs/prism.md, "Precision").
+
+    On a command line (``magic optimize --eval.workers 2``, :class:`optimize.search.SearchConfig`)
+    the last five are flags, each also under its own name (``--workers``, as before the search
+    nested them); mode, episodes and seed are the nesting config's to set (the search's
+    ``--objective``, ``--episodes`` and ``--seed``), so they are no flags.
     """
 
-    mode: Mode = "onboard"
-    episodes: int | None = None
-    seed: int = 0
-    workers: int = 1
-    envs_per_worker: int = 8
-    image_size: int | None = None
-    backend: Backend = "process"
-    precision: Precision = "float32"
+    mode: tyro.conf.Suppress[Mode] = "onboard"
+    episodes: tyro.conf.Suppress[int | None] = None
+    seed: tyro.conf.Suppress[int] = 0
+    workers: Annotated[int, flag("evaluator workers per design", "workers")] = 1
+    envs_per_worker: Annotated[
+        int, flag("envs stepped together per worker: the policy's batch", "envs_per_worker")
+    ] = 8
+    image_size: Annotated[
+        int | None,
+        flag("onboard image side [px]; default: the policy's (150 for the expert)", "image_size"),
+    ] = None
+    backend: Annotated[
+        Backend,
+        flag("evaluator workers: processes, or Ray tasks (RAY_ADDRESS or local)", "backend"),
+    ] = "process"
+    precision: Annotated[
+        Precision,
+        flag("the policy's image convolutions; bfloat16 is faster on CPUs with it", "precision"),
+    ] = "float32"
 
     def __post_init__(self) -> None:
         if self.mode not in ("onboard", "privileged", "expert"):

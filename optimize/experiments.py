@@ -244,7 +244,7 @@ def search_designs(
             top_k=settings.top_k,
             top_k_episodes=settings.top_k_episodes,
             out=out,
-            image_size=scale.image_size,
+            eval=EvalConfig(image_size=scale.image_size),
         )
     )
 

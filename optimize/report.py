@@ -116,9 +116,7 @@ def load_study(cfg: ReportConfig) -> optuna.Study:
     where = cfg.storage or cfg.search_dir / "study.journal"
     if cfg.storage is None and not Path(where).is_file():
         raise ReportError(f"no study journal {where}; pass the search's --out as --search-dir")
-    storage = study_storage(
-        SearchConfig(objective="expert", study=cfg.study, storage=cfg.storage, out=cfg.search_dir)
-    )
+    storage = study_storage(cfg.search_dir, cfg.storage)
     try:
         return optuna.load_study(study_name=cfg.study, storage=storage)
     except KeyError:
@@ -127,27 +125,18 @@ def load_study(cfg: ReportConfig) -> optuna.Study:
 
 
 def search_config(cfg: ReportConfig, study: optuna.Study) -> SearchConfig:
-    """The search's config as stored in the study, with the report's overrides."""
-    stored = dict(study.user_attrs.get("config", {}))
+    """The search's config as the study keeps it (either form, :meth:`SearchConfig.from_stored`),
+    with the report's overrides."""
+    stored = study.user_attrs.get("config", {})
     objective = cfg.objective or stored.get("objective")
     if objective is None:
         raise ReportError(
             f"study {cfg.study!r} stores no search config; pass --objective (and --policy)"
         )
-    policy = cfg.policy or stored.get("policy")
-    fields = {f.name for f in dataclasses.fields(SearchConfig)}
-    stored = {k: v for k, v in stored.items() if k in fields}
+    policy = None if objective == "expert" else cfg.policy or stored.get("policy")
+    overrides = {"study": cfg.study, "storage": cfg.storage, "out": cfg.search_dir}
     try:
-        return SearchConfig(
-            **stored
-            | {
-                "objective": objective,
-                "policy": None if objective == "expert" or policy is None else Path(policy),
-                "study": cfg.study,
-                "storage": cfg.storage,
-                "out": cfg.search_dir,
-            }
-        )
+        return SearchConfig.from_stored(stored, objective=objective, policy=policy, **overrides)
     except ValueError as exc:
         raise ReportError(f"objective {objective!r}: {exc}") from None
 
@@ -339,7 +328,7 @@ def replay(
             env = gym.make(
                 morphgym.ENV_IDS[task],
                 morph=morph,
-                image_size=image_size_for(scfg.image_size, policy),
+                image_size=image_size_for(scfg.eval.image_size, policy),
                 render_mode="rgb_array",
                 rotation_action="delta" if policy is None else policy.rotation_action,
             )
@@ -596,5 +585,6 @@ def _image_size(scfg: SearchConfig) -> int:
     """The onboard image side the search scored designs at (the policy's when it named none)."""
     from prism import load_policy
 
-    named = scfg.image_size is not None or scfg.policy is None
-    return image_size_for(scfg.image_size, None if named else load_policy(scfg.policy))  # type: ignore[arg-type]
+    size = scfg.eval.image_size
+    named = size is not None or scfg.policy is None
+    return image_size_for(size, None if named else load_policy(scfg.policy))  # type: ignore[arg-type]

@@ -189,6 +189,7 @@ def train_stage(cfg: RunConfig, folders: list[Path], timer: StageTimer) -> Path:
 
 
 def search_stage(cfg: RunConfig, policy: Path, timer: StageTimer) -> Path:
+    from optimize.evaluate import EvalConfig
     from optimize.search import SearchConfig, search
 
     out, settings = cfg.out / "search", cfg.search
@@ -211,7 +212,7 @@ def search_stage(cfg: RunConfig, policy: Path, timer: StageTimer) -> Path:
             storage=settings.storage,
             out=out,
             seed=cfg.seed,
-            image_size=cfg.collect.image_size,
+            eval=EvalConfig(image_size=cfg.collect.image_size),
         )
     )
     wall = time.perf_counter() - t0

@@ -12,37 +12,28 @@ scales (``optimize.experiments.SCALES``) start from them.
 from __future__ import annotations
 
 import dataclasses
-import functools
-import typing
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import tyro
-
 from morphgym import TASKS
 from optimize.errors import OptimizeError
+from optimize.flags import flag, split_fields
 
 
 class RunError(OptimizeError):
     """A bad ``magic run`` config (preset, file or field), or a stage that could not finish."""
 
 
-def _arg(help: str, flat: str | None = None) -> Any:
-    """tyro's field options; ``flat`` is the field's name before the nesting (issue 16), kept as
-    a command-line alias (``--train-steps``) and a key of a flat JSON config file."""
-    return tyro.conf.arg(help=help, aliases=(f"--{flat.replace('_', '-')}",) if flat else None)
-
-
 @dataclasses.dataclass(frozen=True)
 class CollectSettings:
     """Algorithm 1's demonstrations (magic collect) and their perturbed frames (magic perturb)."""
 
-    tasks: Annotated[tuple[str, ...], _arg("tasks to collect and train on", "tasks")] = ("reach",)
-    episodes: Annotated[int, _arg("successful demonstrations per task", "episodes")] = 1000
-    morph: Annotated[str, _arg("designs of the collection: random (Alg. 1)", "morph")] = "random"
+    tasks: Annotated[tuple[str, ...], flag("tasks to collect and train on", "tasks")] = ("reach",)
+    episodes: Annotated[int, flag("successful demonstrations per task", "episodes")] = 1000
+    morph: Annotated[str, flag("designs of the collection: random (Alg. 1)", "morph")] = "random"
     perturb_frames: Annotated[
         int,
-        _arg(
+        flag(
             "expert-labelled states near each demonstration of the perturb tasks (magic perturb; "
             "beyond the paper, docs/collection.md); 0 = none, as the paper",
             "perturb_frames",
@@ -50,24 +41,24 @@ class CollectSettings:
     ] = 32
     perturb_tasks: Annotated[
         tuple[str, ...],
-        _arg(
+        flag(
             "tasks whose demonstrations get perturbed frames (of --collect.tasks)", "perturb_tasks"
         ),
     ] = TASKS  # π_R manipulation 0.05 -> 0.16 / 0.29 with them (docs/results.md, 2026-12-17)
     perturb_labels: Annotated[
         Literal["nearest", "next"],
-        _arg(
+        flag(
             "phase of a perturbed manipulation frame's label: the nearest recorded state's, capped "
             "at the last drawn phase (nearest), or the phase after it where the hand reached "
             "that phase's waypoint (next; morphgym.perturb)"
         ),
     ] = "nearest"
     image_size: Annotated[
-        int, _arg("onboard image side [px] of the data and the search (paper: 150)", "image_size")
+        int, flag("onboard image side [px] of the data and the search (paper: 150)", "image_size")
     ] = 64
-    workers: Annotated[int, _arg("collection and perturbation workers", "workers")] = 2
-    backend: Annotated[Literal["process", "ray"], _arg("collection backend", "backend")] = "process"
-    ray_address: Annotated[str | None, _arg("Ray cluster; default local", "ray_address")] = None
+    workers: Annotated[int, flag("collection and perturbation workers", "workers")] = 2
+    backend: Annotated[Literal["process", "ray"], flag("collection backend", "backend")] = "process"
+    ray_address: Annotated[str | None, flag("Ray cluster; default local", "ray_address")] = None
 
     def __post_init__(self) -> None:
         unknown = [t for t in self.tasks if t not in TASKS]
@@ -83,15 +74,15 @@ class CollectSettings:
 class TrainSettings:
     """PRISM's training (magic train) on every folder the collection wrote."""
 
-    steps: Annotated[int, _arg("PRISM optimiser steps", "train_steps")] = 4000
-    batch_size: Annotated[int, _arg("PRISM batch size", "batch_size")] = 64
+    steps: Annotated[int, flag("PRISM optimiser steps", "train_steps")] = 4000
+    batch_size: Annotated[int, flag("PRISM batch size", "batch_size")] = 64
     image_encoder: Annotated[
-        Literal["small", "wide", "keypoint"], _arg("encoder R", "image_encoder")
+        Literal["small", "wide", "keypoint"], flag("encoder R", "image_encoder")
     ] = "small"
-    device: Annotated[str, _arg("training device: auto, cpu, cuda", "device")] = "auto"
+    device: Annotated[str, flag("training device: auto, cpu, cuda", "device")] = "auto"
     rotation_action: Annotated[
         Literal["delta", "target"],
-        _arg(
+        flag(
             "what π's quaternion is: target (a world-frame orientation; beyond the paper, "
             "docs/prism.md) or delta (the paper's per-step turn)",
             "rotation_action",
@@ -104,27 +95,27 @@ class SearchSettings:
     """The morphology search (magic optimize) with the trained policy as the surrogate."""
 
     task: Annotated[
-        Literal["reach", "manipulation", "all"], _arg("tasks of the objective", "search_task")
+        Literal["reach", "manipulation", "all"], flag("tasks of the objective", "search_task")
     ] = "reach"
     objective: Annotated[
-        Literal["onboard", "privileged"], _arg("π_R (paper) or π_P", "objective")
+        Literal["onboard", "privileged"], flag("π_R (paper) or π_P", "objective")
     ] = "onboard"
-    sampler: Annotated[Literal["tpe", "gp", "cmaes", "random"], _arg("sampler", "sampler")] = "tpe"
-    budget: Annotated[int, _arg("designs evaluated", "budget")] = 12
-    parallel: Annotated[int, _arg("designs evaluated at once", "parallel")] = 2
-    episodes: Annotated[int, _arg("episodes per design and task", "search_episodes")] = 16
-    top_k: Annotated[int, _arg("best designs re-evaluated", "top_k")] = 2
-    top_k_episodes: Annotated[int, _arg("episodes of the re-evaluation", "top_k_episodes")] = 32
-    storage: Annotated[str | None, _arg("Optuna storage URL", "storage")] = None
+    sampler: Annotated[Literal["tpe", "gp", "cmaes", "random"], flag("sampler", "sampler")] = "tpe"
+    budget: Annotated[int, flag("designs evaluated", "budget")] = 12
+    parallel: Annotated[int, flag("designs evaluated at once", "parallel")] = 2
+    episodes: Annotated[int, flag("episodes per design and task", "search_episodes")] = 16
+    top_k: Annotated[int, flag("best designs re-evaluated", "top_k")] = 2
+    top_k_episodes: Annotated[int, flag("episodes of the re-evaluation", "top_k_episodes")] = 32
+    storage: Annotated[str | None, flag("Optuna storage URL", "storage")] = None
 
 
 @dataclasses.dataclass(frozen=True)
 class ReportSettings:
     """The report of the search (magic report): its table and videos."""
 
-    top_k: Annotated[int, _arg("best designs in the report's table")] = 3
-    videos: Annotated[bool, _arg("write a rollout video of each design")] = True
-    video_steps: Annotated[int, _arg("most env steps per task in a video")] = 200
+    top_k: Annotated[int, flag("best designs in the report's table")] = 3
+    videos: Annotated[bool, flag("write a rollout video of each design")] = True
+    video_steps: Annotated[int, flag("most env steps per task in a video")] = 200
 
     def __post_init__(self) -> None:
         for name in ("top_k", "video_steps"):
@@ -137,8 +128,8 @@ class RunConfig:
     """One end-to-end run: its folder, its seed and each stage's settings; the presets differ only
     in these numbers."""
 
-    out: Annotated[Path, _arg("run folder")] = Path("runs/quick")
-    seed: Annotated[int, _arg("seed of every stage")] = 0
+    out: Annotated[Path, flag("run folder")] = Path("runs/quick")
+    seed: Annotated[int, flag("seed of every stage")] = 0
     collect: CollectSettings = dataclasses.field(default_factory=CollectSettings)
     train: TrainSettings = dataclasses.field(default_factory=TrainSettings)
     search: SearchSettings = dataclasses.field(default_factory=SearchSettings)
@@ -152,22 +143,8 @@ class RunConfig:
         Raises:
             RunError: a name that is none of these (``unknown fields [...]``), or a bad value.
         """
-        flat, top = _flat_names(), {f.name for f in dataclasses.fields(self)} - set(_STAGES)
-        stages: dict[str, dict[str, Any]] = {}
-        direct: dict[str, Any] = {}
-        unknown: list[str] = []
-        for key, value in fields.items():
-            if key in _STAGES and isinstance(value, dict):
-                known = {f.name for f in dataclasses.fields(_STAGES[key])}
-                unknown += [f"{key}.{name}" for name in value if name not in known]
-                stages.setdefault(key, {}).update(value)
-            elif key in top:
-                direct[key] = value
-            elif key in flat:
-                stage, name = flat[key]
-                stages.setdefault(stage, {})[name] = value
-            else:
-                unknown.append(key)
+        top = {f.name for f in dataclasses.fields(self)} - set(_STAGES)
+        direct, stages, unknown = split_fields(fields, top, _STAGES)
         if unknown:
             raise RunError(f"unknown fields {sorted(unknown)}")
         if "out" in direct:
@@ -185,18 +162,6 @@ _STAGES: dict[str, type] = {
     "search": SearchSettings,
     "report": ReportSettings,
 }
-
-
-@functools.cache
-def _flat_names() -> dict[str, tuple[str, str]]:
-    """Each stage field's flat name (its alias without ``--``) → (stage, field)."""
-    names = {}
-    for stage, settings in _STAGES.items():
-        for name, hint in typing.get_type_hints(settings, include_extras=True).items():
-            for option in getattr(hint, "__metadata__", ()):
-                for alias in getattr(option, "aliases", None) or ():
-                    names[alias.removeprefix("--").replace("-", "_")] = (stage, name)
-    return names
 
 
 #: The paper's PRISM (row 0 of the results' tables): the per-step turn, no perturbed frames.

@@ -20,7 +20,7 @@ import os
 import sys
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal, cast
 
@@ -33,6 +33,7 @@ from tqdm import tqdm
 from morphgym import DELTA_RANGES, LINKS, TASKS, Morphology
 from optimize.errors import OptimizeError
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, evaluate
+from optimize.flags import split_fields
 from optimize.pruning import (
     Evaluator,
     Progress,
@@ -102,37 +103,20 @@ class SearchConfig:
         int,
         tyro.conf.arg(help="sampler seed; episodes start at seed + 1e6 (held out from collection)"),
     ] = 0
-    image_size: Annotated[
-        int | None,
-        tyro.conf.arg(help="onboard image side [px]; default: the policy's (150 for the expert)"),
-    ] = None
-    workers: Annotated[int, tyro.conf.arg(help="evaluator workers per design")] = 1
-    envs_per_worker: Annotated[
-        int, tyro.conf.arg(help="envs stepped together per worker: the policy's batch")
-    ] = 8
-    precision: Annotated[
-        Literal["float32", "bfloat16"],
-        tyro.conf.arg(help="the policy's image convolutions; bfloat16 is faster on CPUs with it"),
-    ] = "float32"
-    backend: Annotated[
-        Literal["process", "ray"],
-        tyro.conf.arg(help="evaluator workers: processes, or Ray tasks (RAY_ADDRESS or local)"),
-    ] = "process"
+    eval: Annotated[
+        EvalConfig,
+        tyro.conf.arg(
+            help="how a design's episodes run; its mode is --objective, its episodes --episodes, "
+            "its first seed 1e6 + --seed"
+        ),
+    ] = dataclasses.field(default_factory=EvalConfig)
 
     def __post_init__(self) -> None:
         if (self.policy is None) != (self.objective == "expert"):
             raise ValueError(
                 "--policy is needed for objectives onboard/privileged, and not for expert"
             )
-        for name in (
-            "budget",
-            "parallel",
-            "episodes",
-            "min_resource",
-            "top_k_episodes",
-            "workers",
-            "envs_per_worker",
-        ):
+        for name in ("budget", "parallel", "episodes", "min_resource", "top_k_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.reduction_factor < 2:
@@ -141,24 +125,43 @@ class SearchConfig:
             raise ValueError(
                 f"pruner {self.pruner!r} is not one of ['none', 'halving', 'hyperband']"
             )
+        # What a design is scored on is the search's own: the objective's branch on its held-out
+        # seeds. Set, not checked, so that a replaced objective or seed carries into ``eval``.
+        seed, mode = HELD_OUT_SEED + self.seed, self.objective
+        scored = dataclasses.replace(self.eval, mode=mode, episodes=self.episodes, seed=seed)
+        object.__setattr__(self, "eval", scored)
 
     @property
     def rungs(self) -> tuple[int, ...]:
         """Cumulative episodes per task after each rung (``(episodes,)`` without a pruner)."""
         return rung_schedule(self.pruner, self.episodes, self.min_resource, self.reduction_factor)
 
-    def eval_config(self) -> EvalConfig:
-        """How every design is scored: the objective's branch, from episode seed
-        ``HELD_OUT_SEED + seed``, with this search's workers, image size, backend and precision."""
-        return EvalConfig(
-            mode=self.objective,
-            seed=HELD_OUT_SEED + self.seed,
-            workers=self.workers,
-            envs_per_worker=self.envs_per_worker,
-            image_size=self.image_size,
-            backend=self.backend,
-            precision=self.precision,
-        )
+    def to_stored(self) -> dict[str, Any]:
+        """The config as the study keeps it (its user attribute ``config``, JSON): the fields,
+        ``eval`` nested, the policy as an absolute path; not ``storage``, whose URL may hold a
+        password, nor ``out``."""
+        policy = None if self.policy is None else str(self.policy.resolve())
+        fields = dataclasses.asdict(self) | {"policy": policy}
+        return {k: v for k, v in fields.items() if k not in ("storage", "out")}
+
+    @classmethod
+    def from_stored(cls, stored: Mapping[str, Any], **fields: Any) -> SearchConfig:
+        """The config a study keeps (:meth:`to_stored`) with ``fields`` replaced.
+
+        Reads both forms: ``eval`` nested, and the flat one of the studies searched before it
+        (``workers``, ``image_size``, ``envs_per_worker``, ``precision``, ``backend`` at the top;
+        issue 16), which load to the same config. A key of neither (another version's) is left
+        out; ``policy`` and ``out`` become paths.
+
+        Raises:
+            ValueError: the fields make no valid config (an onboard objective without a policy, …).
+        """
+        top = {f.name for f in dataclasses.fields(cls)} - {"eval"}
+        direct, nested, _ = split_fields({**stored, **fields}, top, {"eval": EvalConfig})
+        for name in ("policy", "out"):
+            if direct.get(name) is not None:
+                direct[name] = Path(direct[name])
+        return cls(**direct, eval=EvalConfig(**nested.get("eval", {})))
 
 
 def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:
@@ -188,16 +191,17 @@ def _vizier_sampler(seed: int) -> optuna.samplers.BaseSampler:
     return VizierSampler("DEFAULT", seed=seed)
 
 
-def study_storage(cfg: SearchConfig) -> optuna.storages.BaseStorage:
-    """The Optuna storage of ``cfg``: its URL, or the journal file ``study.journal`` in ``cfg.out``.
+def study_storage(out: Path, storage: str | None = None) -> optuna.storages.BaseStorage:
+    """A search's Optuna storage: the URL ``storage``, or the journal file ``study.journal`` in
+    its output folder ``out`` (``--storage`` and ``--out``; the report opens it too).
 
     Raises:
         SearchError: the URL does not parse, names an SQLite file in a missing folder, or cannot
             be opened (no driver, no server); the message shows the URL without its password.
     """
-    if cfg.storage is not None:
-        return _rdb_storage(cfg.storage)
-    backend = optuna.storages.journal.JournalFileBackend(str(cfg.out / "study.journal"))
+    if storage is not None:
+        return _rdb_storage(storage)
+    backend = optuna.storages.journal.JournalFileBackend(str(out / "study.journal"))
     return optuna.storages.JournalStorage(backend)
 
 
@@ -236,7 +240,7 @@ def open_study(cfg: SearchConfig) -> optuna.Study:
     cfg.out.mkdir(parents=True, exist_ok=True)
     study = optuna.create_study(
         study_name=cfg.study,
-        storage=study_storage(cfg),
+        storage=study_storage(cfg.out, cfg.storage),
         direction="maximize",
         sampler=make_sampler(cfg.sampler, cfg.seed),
         pruner=make_pruner(cfg.pruner, cfg.episodes, cfg.min_resource, cfg.reduction_factor),
@@ -262,8 +266,8 @@ def surrogate_episodes(
         morph,
         task,
         episodes,
-        cfg.eval_config().seed + first,
-        config=cfg.eval_config(),
+        cfg.eval.seed + first,
+        config=cfg.eval,
     )
 
 
@@ -334,10 +338,7 @@ def run_study(
     if cfg.policy is not None:
         _check_policy(cfg.policy)
     study = open_study(cfg)
-    # What the report needs to re-evaluate and replay designs; the storage URL may hold a password.
-    policy = None if cfg.policy is None else str(cfg.policy.resolve())
-    fields = dataclasses.asdict(cfg) | {"policy": policy}
-    study.set_user_attr("config", {k: v for k, v in fields.items() if k not in ("storage", "out")})
+    study.set_user_attr("config", cfg.to_stored())  # how the report re-evaluates and replays
     if not study.trials:
         study.enqueue_trial(Morphology.human().to_dict(), user_attrs={"baseline": "human"})
     finished = [t for t in study.trials if t.state.is_finished()]

@@ -1,15 +1,17 @@
 """The search report (plots, renders, videos from a study) and the evaluator's Ray backend."""
 
+import dataclasses
 import json
 
 import imageio.v2 as imageio
 import numpy as np
+import optuna
 import pytest
 
 from morphgym import Morphology
-from optimize.evaluate import evaluate
+from optimize.evaluate import EvalConfig, evaluate
 from optimize.report import ReportConfig, ReportError, write_report
-from optimize.search import SearchConfig, search
+from optimize.search import SearchConfig, search, study_storage
 
 TARGET = np.array([0.1, 0.2, 0.3, 0.0, -0.1, 0.1, 0.05])
 
@@ -28,7 +30,7 @@ def tiny_study(tmp_path_factory):
         task="reach",
         budget=3,
         episodes=2,
-        image_size=24,
+        eval=EvalConfig(image_size=24),
         top_k=1,
         top_k_episodes=2,
         out=out,
@@ -66,7 +68,9 @@ def test_report_from_tiny_study(tiny_study, tmp_path):
 
 def test_report_reevaluates_on_paired_seeds(tmp_path):
     """Without per-task numbers the report evaluates each design on the asked paired episodes."""
-    cfg = SearchConfig(objective="expert", budget=12, top_k=2, image_size=24, out=tmp_path / "s")
+    cfg = SearchConfig(
+        objective="expert", budget=12, top_k=2, eval=EvalConfig(image_size=24), out=tmp_path / "s"
+    )
     summary = search(cfg, objective=synthetic)
     write_report(
         ReportConfig(search_dir=cfg.out, out=tmp_path / "r", top_k=2, episodes=3, videos=False)
@@ -79,6 +83,35 @@ def test_report_reevaluates_on_paired_seeds(tmp_path):
     assert best["per_task"]["reach"]["interval"] == list(direct.interval)
     assert (tmp_path / "r" / "importances.png").exists()
     assert not list((tmp_path / "r").glob("*.mp4"))
+
+
+def test_study_of_before_the_nesting_reports_the_same(tmp_path):
+    """A study whose stored config is flat (its evaluation settings at the top, as searches stored
+    it before ``SearchConfig.eval``) gets the same report as with the nested config of today."""
+    cfg = SearchConfig(
+        objective="expert",
+        budget=2,
+        episodes=1,
+        top_k=1,
+        top_k_episodes=1,
+        eval=EvalConfig(image_size=24, envs_per_worker=2),
+        out=tmp_path / "s",
+    )
+    search(cfg)
+    report = ReportConfig(search_dir=cfg.out, out=tmp_path / "nested", episodes=3, videos=False)
+    page = write_report(report).read_text()
+    assert "at 24 × 24" in page and "| human | 0 | 1.00 [0.44, 1.00] |" in page
+    study = optuna.load_study(study_name="magic", storage=study_storage(cfg.out))
+    stored = study.user_attrs["config"]
+    settings = ("image_size", "workers", "envs_per_worker", "precision", "backend")
+    flat = {k: v for k, v in stored.items() if k != "eval"} | {
+        k: stored["eval"][k] for k in settings
+    }
+    study.set_user_attr("config", flat)
+    old = write_report(dataclasses.replace(report, out=tmp_path / "flat"))
+    assert old.read_text() == page
+    numbers = [json.loads((tmp_path / d / "report.json").read_text()) for d in ("nested", "flat")]
+    assert numbers[0] == numbers[1]
 
 
 def test_missing_study_names_what_exists(tiny_study, tmp_path):
@@ -127,7 +160,13 @@ def test_report_with_a_policy(tmp_path):
     train = PRISMConfig(out=run, steps=2, batch_size=8, device="cpu", num_workers=0, progress=False)
     Trainer(train).fit(PrismDataset(tmp_path / "data"))
     cfg = SearchConfig(
-        policy=run, budget=2, episodes=1, top_k=1, top_k_episodes=1, image_size=24, out=tmp_path
+        policy=run,
+        budget=2,
+        episodes=1,
+        top_k=1,
+        top_k_episodes=1,
+        eval=EvalConfig(image_size=24),
+        out=tmp_path,
     )
     search(cfg)
     page = write_report(ReportConfig(search_dir=tmp_path, out=tmp_path / "r", video_steps=5))

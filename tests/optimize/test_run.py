@@ -219,6 +219,9 @@ def test_flat_flags_are_aliases_of_the_nested_ones(flat, nested, value):
 
 def test_every_flat_name_has_its_alias():
     """The flat names a JSON file may use are exactly the aliases the flag test covers."""
-    from optimize.run_config import _flat_names
+    from optimize.flags import flat_names
+    from optimize.run_config import _STAGES
 
-    assert sorted(_flat_names()) == sorted(f[2:].replace("-", "_") for f, _, _ in FLAT_AND_NESTED)
+    assert sorted(flat_names(_STAGES)) == sorted(
+        f[2:].replace("-", "_") for f, _, _ in FLAT_AND_NESTED
+    )

@@ -1,5 +1,6 @@
 """The surrogate evaluator and the morphology search."""
 
+import dataclasses
 import json
 import os
 import signal
@@ -10,6 +11,7 @@ import time
 import numpy as np
 import optuna
 import pytest
+import tyro
 
 from morphgym import DELTA_RANGES, LINKS, Morphology
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvaluationError, evaluate
@@ -90,19 +92,18 @@ def test_bad_evaluator_arguments():
         SearchConfig(objective="onboard")
     with pytest.raises(ValueError, match="precision 'float16' is not 'float32' or 'bfloat16'"):
         evaluate("runs/any", None, "reach", precision="float16")  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="envs_per_worker must be >= 1, got 0"):
-        SearchConfig(objective="expert", envs_per_worker=0)
     with pytest.raises(EvaluationError, match=r"unknown evaluate option\(s\) \['episode'\]"):
         evaluate(None, None, "reach", mode="expert", episode=3)
     with pytest.raises(EvaluationError, match=r"must be >= 1 \(got 0, 1, 8\)"):
         EvalConfig(episodes=0)
     with pytest.raises(EvaluationError, match="backend 'dask' is not"):
         EvalConfig(backend="dask")  # type: ignore[arg-type]
-    # the search scores every design as its EvalConfig says: held-out seeds from seed 1e6 + seed
-    scfg = SearchConfig(objective="expert", seed=3, image_size=24, workers=2)
-    assert scfg.eval_config() == EvalConfig(
-        mode="expert", seed=HELD_OUT_SEED + 3, workers=2, image_size=24
+    # the search scores every design as its eval says: its objective, from seed 1e6 + its seed
+    scfg = SearchConfig(objective="expert", seed=3, eval=EvalConfig(image_size=24, workers=2))
+    assert scfg.eval == EvalConfig(
+        mode="expert", episodes=20, seed=HELD_OUT_SEED + 3, workers=2, image_size=24
     )
+    assert dataclasses.replace(scfg, seed=5).eval.seed == HELD_OUT_SEED + 5  # derived, not kept
 
 
 @pytest.mark.slow
@@ -201,5 +202,78 @@ def test_sqlite_storage_runs_and_resumes(tmp_path):
 def test_bad_storage_is_a_search_error(tmp_path, url, match):
     """A storage URL that cannot be opened raises SearchError naming it, password hidden."""
     with pytest.raises(SearchError, match=match) as caught:
-        study_storage(SearchConfig(objective="expert", storage=url, out=tmp_path))
+        study_storage(tmp_path, url)
     assert "secret" not in str(caught.value)
+
+
+#: Each evaluation flag of before the nesting (issue 16), its nested spelling and a value that
+#: differs from the default.
+EVAL_FLAGS = [
+    ("--workers", "--eval.workers", "2"),
+    ("--envs-per-worker", "--eval.envs-per-worker", "3"),
+    ("--image-size", "--eval.image-size", "64"),
+    ("--precision", "--eval.precision", "bfloat16"),
+    ("--backend", "--eval.backend", "ray"),
+]
+
+
+def test_flat_eval_flags_are_aliases_of_the_nested_ones():
+    """``magic optimize --workers 2 --image-size 64 …`` parses to the config of ``--eval.workers 2
+    --eval.image-size 64 …``: the settings land in ``eval``, with the search's mode and seed."""
+    base = ["--objective", "expert", "--seed", "4"]
+    flat = tyro.cli(SearchConfig, args=base + [a for f, _, v in EVAL_FLAGS for a in (f, v)])
+    nested = tyro.cli(SearchConfig, args=base + [a for _, n, v in EVAL_FLAGS for a in (n, v)])
+    assert flat == nested
+    assert nested.eval == EvalConfig(
+        mode="expert",
+        episodes=20,
+        seed=HELD_OUT_SEED + 4,
+        workers=2,
+        envs_per_worker=3,
+        image_size=64,
+        precision="bfloat16",
+        backend="ray",
+    )
+    assert tyro.cli(SearchConfig, args=base) == SearchConfig(objective="expert", seed=4)
+
+
+def test_old_flat_stored_config_loads_as_the_nested_one(tmp_path):
+    """A study's stored config of before the nesting (the evaluation settings at the top, as
+    runs/quick/search keeps it) loads to the same SearchConfig as the nested form of today."""
+    policy = tmp_path / "policy"
+    cfg = SearchConfig(
+        policy=policy,
+        budget=12,
+        parallel=2,
+        episodes=16,
+        top_k=2,
+        top_k_episodes=32,
+        eval=EvalConfig(image_size=64, envs_per_worker=4),
+    )
+    old = {
+        "policy": str(policy),
+        "task": "reach",
+        "objective": "onboard",
+        "budget": 12,
+        "parallel": 2,
+        "sampler": "tpe",
+        "episodes": 16,
+        "pruner": "none",
+        "min_resource": 4,
+        "reduction_factor": 4,
+        "top_k": 2,
+        "top_k_episodes": 32,
+        "study": "magic",
+        "seed": 0,
+        "image_size": 64,
+        "workers": 1,
+        "envs_per_worker": 4,
+        "precision": "float32",
+        "backend": "process",
+    }
+    stored = cfg.to_stored()
+    assert stored["eval"]["image_size"] == 64 and "image_size" not in stored
+    assert SearchConfig.from_stored(old) == SearchConfig.from_stored(stored) == cfg
+    # the report's overrides win over what is stored; a key of another version is left out
+    expert = SearchConfig.from_stored(old | {"trials": 3}, objective="expert", policy=None)
+    assert expert.eval.mode == "expert" and expert.eval.image_size == 64

@@ -13,7 +13,7 @@ import optuna
 import pytest
 
 from morphgym import LINKS, Morphology
-from optimize.evaluate import HELD_OUT_SEED, EvalResult, evaluate
+from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, evaluate
 from optimize.pruning import merge, rung_schedule
 from optimize.search import (
     SearchConfig,
@@ -99,7 +99,7 @@ def test_no_pruner_scores_as_before(tmp_path):
         objective="expert",
         budget=2,
         episodes=3,
-        image_size=24,
+        eval=EvalConfig(image_size=24),
         top_k=1,
         top_k_episodes=1,
         out=tmp_path,
@@ -256,7 +256,9 @@ def test_report_shows_what_each_trial_spent(tmp_path):
     """magic report: pruned against complete, episodes per trial and the study's env steps."""
     from optimize.report import ReportConfig, write_report
 
-    cfg = pruned_config(tmp_path / "s", sampler="random", image_size=24, top_k_episodes=16)
+    cfg = pruned_config(
+        tmp_path / "s", sampler="random", eval=EvalConfig(image_size=24), top_k_episodes=16
+    )
     search(cfg, evaluator=paired)
     trials = open_study(cfg).trials
     page = write_report(ReportConfig(search_dir=cfg.out, out=tmp_path / "r", videos=False))
