@@ -40,7 +40,7 @@ from matplotlib.figure import Figure
 
 from morphgym import TASKS, Morphology
 from optimize import experiments as X
-from optimize.evaluate import HELD_OUT_SEED, EvalConfig, evaluate, wilson_interval
+from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, wilson_interval
 from optimize.run import StageTimer, collect_stage, perturb_stage_name, perturbed_tasks
 from optimize.run_config import CollectSettings, RunConfig
 from prism import PRISMConfig, PrismDataset
@@ -171,40 +171,34 @@ def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
     )
 
 
-def scored(run: Path, task: str, mode: str, args: Args, scale: Scale) -> dict[str, Any]:
-    """``evaluate`` of ``run`` on the human design, kept in ``run/evals/`` for its checkpoint."""
-    stat = (run / "checkpoint.pt").stat()
-    stamp = [stat.st_size, stat.st_mtime_ns]
-    cache = run / "evals" / f"human_{task}_{mode}_{scale.eval_episodes}_{args.eval_seed}.json"
-    if cache.exists() and json.loads(cache.read_text())["checkpoint"] == stamp:
-        return json.loads(cache.read_text())["result"]
-    config = EvalConfig(
-        mode=mode,  # type: ignore[arg-type]
-        episodes=scale.eval_episodes,
-        seed=args.eval_seed,
-        workers=args.workers,
-        image_size=scale.image_size,
-    )
-    result = evaluate(str(run), Morphology.human(), task, config=config)
-    lo, hi = result.interval
-    out = {
-        "success": result.success_rate,
-        "ci95": [lo, hi],
-        "episodes": len(result.successes),
+def scored(run: Path, task: str, mode: str, evals: EvalConfig) -> dict[str, Any]:
+    """``evaluate`` of ``run`` on the human design in ``mode`` with ``evals``' episodes, kept in
+    ``run/evals/`` for its checkpoint."""
+    config = dataclasses.replace(evals, mode=mode)
+    return X.cached_evaluation(run, Morphology.human(), task, config, f"human_{task}", _summary)
+
+
+def _summary(result: EvalResult) -> dict[str, Any]:
+    """The rate, its interval and episodes, the wins, the median steps and the final and smallest
+    task terms (``EvalResult.diagnostics``)."""
+    return {
+        **X.rate_summary(result),
         "wins": int(sum(result.successes)),
         "median_steps": float(np.median(result.steps)),
         **result.diagnostics(),
     }
-    cache.parent.mkdir(exist_ok=True)
-    cache.with_suffix(".tmp").write_text(json.dumps({"checkpoint": stamp, "result": out}))
-    cache.with_suffix(".tmp").replace(cache)
-    return out
 
 
 def main(args: Args) -> dict[str, Any]:
     scale = SCALES[args.scale]
     root = (args.runs or Path("runs/onboard_manip")) / args.scale
     results = (args.runs / "results") if args.runs else Path("docs/results")
+    evals = EvalConfig(
+        episodes=scale.eval_episodes,
+        seed=args.eval_seed,
+        workers=args.workers,
+        image_size=scale.image_size,
+    )
     t0 = time.perf_counter()
     rows = []
     for arm in args.arms:
@@ -229,8 +223,8 @@ def main(args: Args) -> dict[str, Any]:
                 "policy": str(cfg.out),
             }
             for task in TASKS:
-                row[task] = scored(cfg.out, task, "onboard", args, scale)
-                row[f"{task} π_P"] = scored(cfg.out, task, "privileged", args, scale)
+                row[task] = scored(cfg.out, task, "onboard", evals)
+                row[f"{task} π_P"] = scored(cfg.out, task, "privileged", evals)
             row["eval_min"] = (time.perf_counter() - t_eval) / 60
             for suffix in ("", " π_P"):  # pooled over the three manipulation tasks
                 wins = sum(row[t + suffix]["wins"] for t in MANIPULATION)
@@ -269,8 +263,6 @@ def _cell(result: dict[str, Any]) -> str:
 
 def write(results: Path, payload: dict[str, Any], name: str = NAME) -> None:
     """``<name>.json`` (every number), ``.md`` (the table) and ``.png`` (the bars)."""
-    results.mkdir(parents=True, exist_ok=True)
-    (results / f"{name}.json").write_text(json.dumps(payload, indent=1))
     scale = payload["scale"]
     header = " | ".join(f"π_R {t}" for t in TASKS) + " | π_R manip. mean"
     header_p = " | ".join(f"π_P {t}" for t in TASKS)
@@ -291,8 +283,7 @@ def write(results: Path, payload: dict[str, Any], name: str = NAME) -> None:
             f"| {r['arm']} | {r['seed']} | {r['steps']} | {cells} | {cells_p} "
             f"| {r['collect_min']:.1f} | {r['train_min']:.1f} |"
         )
-    (results / f"{name}.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    X.write_table(results, name, payload, lines)
     fig = Figure(figsize=(max(6.0, 1.6 * len(payload["rows"])), 3.4))
     ax = fig.subplots()
     rows = payload["rows"]

@@ -43,8 +43,14 @@ from morphgym.collect import CollectConfig, collect
 from morphgym.dataset import read_shard_attrs, shard_paths
 from morphgym.perturb import PerturbConfig, perturb
 from optimize.dagger import DaggerConfig, dagger
-from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, evaluate, wilson_interval
-from optimize.experiments import fmt_design, random_designs, train_or_resume
+from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, wilson_interval
+from optimize.experiments import (
+    cached_evaluation,
+    fmt_design,
+    random_designs,
+    train_or_resume,
+    write_table,
+)
 from prism import PRISMConfig, PrismDataset, load_policy
 
 NAME = "onboard_reach"
@@ -221,31 +227,16 @@ def dagger_rounds(arm: str, start: Path, data: Path, workers: int) -> tuple[Path
     return policies[-1], cost
 
 
-def scored(run: Path, design: Morphology, mode: str, args: Args, scale: Scale) -> dict[str, Any]:
-    """``evaluate`` of ``run`` on ``design``, kept in ``run/evals/`` for the checkpoint it scored."""
-    stat = (run / "checkpoint.pt").stat()
-    stamp = [stat.st_size, stat.st_mtime_ns]
+def scored(run: Path, design: Morphology, mode: str, evals: EvalConfig) -> dict[str, Any]:
+    """``evaluate`` of ``run`` on ``design`` (reach) in ``mode`` with ``evals``' episodes, kept in
+    ``run/evals/`` for the checkpoint it scored."""
     key = (
         "human"
         if design == Morphology.human()
         else "_".join(f"{v:+.4f}" for v in design.to_array())
     )
-    cache = run / "evals" / f"{key}_{mode}_{scale.eval_episodes}_{args.eval_seed}.json"
-    if cache.exists() and json.loads(cache.read_text())["checkpoint"] == stamp:
-        return json.loads(cache.read_text())["result"]
-    config = EvalConfig(
-        mode=mode,  # type: ignore[arg-type]
-        episodes=scale.eval_episodes,
-        seed=args.eval_seed,
-        workers=args.workers,
-        image_size=scale.image_size,
-    )
-    result: EvalResult = evaluate(str(run), design, "reach", config=config)
-    out = result.to_dict()
-    cache.parent.mkdir(exist_ok=True)
-    cache.with_suffix(".tmp").write_text(json.dumps({"checkpoint": stamp, "result": out}))
-    cache.with_suffix(".tmp").replace(cache)
-    return out
+    config = dataclasses.replace(evals, mode=mode)
+    return cached_evaluation(run, design, "reach", config, key, EvalResult.to_dict)
 
 
 def pooled(results: list[dict[str, Any]]) -> dict[str, Any]:
@@ -282,6 +273,12 @@ def main(args: Args) -> dict[str, Any]:
     arms = list(args.arms) or (list(ARMS) if args.ablation else ["paper", scale.default_arm])
     t0 = time.perf_counter()
     designs = [Morphology.human(), *random_designs(scale.designs)]
+    evals = EvalConfig(
+        episodes=scale.eval_episodes,
+        seed=args.eval_seed,
+        workers=args.workers,
+        image_size=scale.image_size,
+    )
     rows, datasets = [], {}
     for arm in arms:
         data, collect_s = arm_data(arm, root, scale, args.workers)
@@ -301,9 +298,9 @@ def main(args: Args) -> dict[str, Any]:
                 policy, dagger_s = dagger_rounds(arm, cfg.out, data, args.workers)
                 train_s += dagger_s
             t_eval = time.perf_counter()
-            human = scored(policy, designs[0], "onboard", args, scale)
-            privileged = scored(policy, designs[0], "privileged", args, scale)
-            others = [scored(policy, d, "onboard", args, scale) for d in designs[1:]]
+            human = scored(policy, designs[0], "onboard", evals)
+            privileged = scored(policy, designs[0], "privileged", evals)
+            others = [scored(policy, d, "onboard", evals) for d in designs[1:]]
             records = [json.loads(x) for x in (policy / "metrics.jsonl").read_text().splitlines()]
             last = [r for r in records if "align_distance" in r][-1:]
             row = {
@@ -399,8 +396,6 @@ def _fmt(value: float | None, digits: int = 0) -> str:
 
 def write(results: Path, payload: dict[str, Any], name: str = NAME) -> None:
     """``<name>.json`` (every number), ``.md`` (the table) and ``.png`` (the bars)."""
-    results.mkdir(parents=True, exist_ok=True)
-    (results / f"{name}.json").write_text(json.dumps(payload, indent=1))
     scale = payload["scale"]
     lines = [
         f"Scale `{scale['name']}`: {scale['episodes']} reach demonstrations on random designs, "
@@ -426,8 +421,7 @@ def write(results: Path, payload: dict[str, Any], name: str = NAME) -> None:
             f"| {_fmt(h['final_angle_deg'], 1)} | {_fmt(h['smallest_distance_mm'])} "
             f"| {_fmt(r['align_distance'], 2)} | {r['collect_min']:.1f} | {r['train_min']:.1f} |"
         )
-    (results / f"{name}.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_table(results, name, payload, lines)
     fig = Figure(figsize=(max(5.0, 1.2 * len(payload["rows"])), 3.4))
     ax = fig.subplots()
     labels = [f"{r['arm']}\ns{r['seed']}" for r in payload["rows"]]

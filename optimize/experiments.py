@@ -26,7 +26,7 @@ import tyro
 
 from morphgym import LINKS, Morphology
 from optimize.errors import OptimizeError
-from optimize.evaluate import HELD_OUT_SEED, EvalConfig, evaluate
+from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, evaluate
 from optimize.run_config import PAPER_PRISM, PRESETS, PROJECT_PRISM, RunConfig
 
 ScaleName = Literal["tiny", "small", "paper"]  # the keys of SCALES
@@ -283,33 +283,51 @@ def success(
     task: str = "reach",
     mode: str = "onboard",
 ) -> dict[str, Any]:
-    """Success of ``policy`` on ``design`` over the scale's held-out evaluation episodes.
-
-    The result is kept beside the policy (``<policy>/evals/``, keyed by design, task, mode and
-    episodes) together with its checkpoint's size and modification time, so a rerun that only
-    redraws a figure does not evaluate again, and a retrained policy is evaluated afresh.
+    """Success of ``policy`` on ``design`` over the scale's held-out evaluation episodes
+    (:func:`rate_summary`), kept beside the policy by :func:`cached_evaluation` (keyed by design,
+    task, mode and episodes), so a rerun that only redraws a figure does not evaluate again, and a
+    retrained policy is evaluated afresh. The expert (``policy`` None) is evaluated every time.
     """
-    cache = None
-    policy = None if policy is None else Path(policy)
-    if policy is not None and (policy / "checkpoint.pt").exists():
-        stat = (policy / "checkpoint.pt").stat()
-        stamp = [stat.st_size, stat.st_mtime_ns]
-        name = f"{design_key(design)}_{task}_{mode}_{scale.eval_episodes}_{HELD_OUT_SEED}.json"
-        cache = policy / "evals" / name
-        if cache.exists():
-            saved = json.loads(cache.read_text())
-            if saved.get("checkpoint") == stamp:
-                return saved["result"]
-    result = evaluate(
-        None if policy is None else str(policy), design, task, config=scale.eval_config(mode)
-    )
+    config = scale.eval_config(mode)
+    if policy is not None and (Path(policy) / "checkpoint.pt").exists():
+        stem = f"{design_key(design)}_{task}"
+        return cached_evaluation(Path(policy), design, task, config, stem, rate_summary)
+    path = None if policy is None else str(policy)
+    return rate_summary(evaluate(path, design, task, config=config))
+
+
+def rate_summary(result: EvalResult) -> dict[str, Any]:
+    """An evaluation's success rate, its 95 % Wilson interval (``ci95``) and its episodes."""
     lo, hi = result.interval
-    out = {"success": result.success_rate, "ci95": [lo, hi], "episodes": len(result.successes)}
-    if cache is not None:
-        cache.parent.mkdir(exist_ok=True)
-        tmp = cache.with_suffix(".tmp")
-        tmp.write_text(json.dumps({"checkpoint": stamp, "result": out}))
-        tmp.replace(cache)
+    return {"success": result.success_rate, "ci95": [lo, hi], "episodes": len(result.successes)}
+
+
+def cached_evaluation(
+    policy: Path,
+    design: Morphology,
+    task: str,
+    config: EvalConfig,
+    stem: str,
+    summary: Callable[[EvalResult], dict[str, Any]],
+) -> dict[str, Any]:
+    """``summary`` of :func:`evaluate` of ``policy`` (a PRISM run) on ``design`` and ``task``,
+    kept beside the policy: ``<policy>/evals/<stem>_<mode>_<episodes>_<seed>.json`` (``stem`` names
+    the design, and the task where there are several), with the size and modification time of the
+    policy's ``checkpoint.pt``. A later call for the same checkpoint reads the file back; one for a
+    retrained policy evaluates afresh.
+    """
+    checkpoint = (policy / "checkpoint.pt").stat()
+    stamp = [checkpoint.st_size, checkpoint.st_mtime_ns]
+    cache = policy / "evals" / f"{stem}_{config.mode}_{config.episodes}_{config.seed}.json"
+    if cache.exists():
+        saved = json.loads(cache.read_text())
+        if saved.get("checkpoint") == stamp:
+            return saved["result"]
+    out = summary(evaluate(str(policy), design, task, config=config))
+    cache.parent.mkdir(exist_ok=True)
+    tmp = cache.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"checkpoint": stamp, "result": out}))
+    tmp.replace(cache)
     return out
 
 
@@ -390,7 +408,6 @@ def write_result(
 ) -> Path:
     """Writes ``<name>.json`` and ``<name>.md`` (a table) to ``scale.results`` (``docs/results/``
     by default) and returns the md path."""
-    scale.results.mkdir(parents=True, exist_ok=True)
     rows = list(table)
     payload = {
         "experiment": name,
@@ -399,13 +416,20 @@ def write_result(
         "rows": rows,
         **extra,
     }
-    (scale.results / f"{name}.json").write_text(json.dumps(payload, indent=1, default=_jsonable))
     lines = [
         f"| {' | '.join(columns)} |",
         f"|{'|'.join('---' for _ in columns)}|",
         *(f"| {' | '.join(_cell(row.get(c)) for c in columns)} |" for row in rows),
     ]
-    md = scale.results / f"{name}.md"
+    return write_table(scale.results, name, payload, lines)
+
+
+def write_table(folder: Path, name: str, payload: dict[str, Any], lines: Sequence[str]) -> Path:
+    """Writes ``<name>.json`` (``payload``, every number) and ``<name>.md`` (``lines``, the
+    table, also printed) to ``folder``; returns the md path."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{name}.json").write_text(json.dumps(payload, indent=1, default=_jsonable))
+    md = folder / f"{name}.md"
     md.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return md
@@ -450,6 +474,33 @@ def save_figure(name: str, scale: Scale, fig: Any) -> Path:
     fig.savefig(path, dpi=110, bbox_inches="tight")
     print(f"experiments: wrote {path}")
     return path
+
+
+def design_bars(
+    name: str,
+    scale: Scale,
+    rows: Sequence[dict[str, Any]],
+    series: dict[str, tuple[str, str]],
+    title: str,
+    width: float,
+) -> Path:
+    """Saves ``<name>.png`` (:func:`save_figure`): reach success per design (the rows'
+    ``design``), one bar per series with its 95 % interval; ``series`` maps a bar's label to the
+    rows' columns of its rate and its interval. ``width`` [in] of the figure, ``title`` above it."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, 3.6))
+    ax = fig.add_subplot()
+    grouped_bars(
+        ax,
+        [r["design"] for r in rows],
+        {label: [r[rate] for r in rows] for label, (rate, _) in series.items()},
+        {label: [r[ci] for r in rows] for label, (_, ci) in series.items()},
+    )
+    ax.set_ylabel(f"reach success ({scale.eval_episodes} held-out episodes)")
+    ax.set_ylim(0, 1.05)
+    ax.set_title(title)
+    return save_figure(name, scale, fig)
 
 
 def grouped_bars(
