@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import json
 
-from matplotlib.figure import Figure
-
 from morphgym import Morphology
 from optimize import experiments as X
 
@@ -59,24 +57,14 @@ def main() -> None:
     )
     print(f"Spearman rank correlation π_R vs π^T over {len(rows)} designs: {rho:.2f}")
 
-    fig = Figure(figsize=(1.6 * len(rows) + 2, 3.6))
-    ax = fig.add_subplot()
-    X.grouped_bars(
-        ax,
-        [r["design"] for r in rows],
-        {
-            "π_R (all designs)": [r["π_R"] for r in rows],
-            "π^T (this design)": [r["π^T"] for r in rows],
-        },
-        {
-            "π_R (all designs)": [r["π_R 95 % CI"] for r in rows],
-            "π^T (this design)": [r["π^T 95 % CI"] for r in rows],
-        },
+    X.design_bars(
+        NAME,
+        scale,
+        rows,
+        {"π_R (all designs)": ("π_R", "π_R 95 % CI"), "π^T (this design)": ("π^T", "π^T 95 % CI")},
+        f"A. surrogate fidelity, scale {scale.name!r}: Spearman ρ = {rho:.2f}",
+        width=1.6 * len(rows) + 2,
     )
-    ax.set_ylabel(f"reach success ({scale.eval_episodes} held-out episodes)")
-    ax.set_ylim(0, 1.05)
-    ax.set_title(f"A. surrogate fidelity, scale {scale.name!r}: Spearman ρ = {rho:.2f}")
-    X.save_figure(NAME, scale, fig)
 
 
 if __name__ == "__main__":

@@ -11,8 +11,6 @@ goal marker that each design's own body hides from its head camera (`magic inspe
 
 from __future__ import annotations
 
-from matplotlib.figure import Figure
-
 from morphgym import Morphology
 from optimize import experiments as X
 
@@ -79,24 +77,17 @@ def main() -> None:
         ],
     )
 
-    fig = Figure(figsize=(6, 3.6))
-    ax = fig.add_subplot()
-    X.grouped_bars(
-        ax,
-        [r["design"] for r in rows],
+    X.design_bars(
+        NAME,
+        scale,
+        rows,
         {
-            "privileged (π_P)": [r["π_P success"] for r in rows],
-            "onboard (π_R)": [r["π_R success"] for r in rows],
+            "privileged (π_P)": ("π_P success", "π_P 95 % CI"),
+            "onboard (π_R)": ("π_R success", "π_R 95 % CI"),
         },
-        {
-            "privileged (π_P)": [r["π_P 95 % CI"] for r in rows],
-            "onboard (π_R)": [r["π_R 95 % CI"] for r in rows],
-        },
+        f"C. privileged vs onboard objective, scale {scale.name!r}",
+        width=6,
     )
-    ax.set_ylabel(f"reach success ({scale.eval_episodes} held-out episodes)")
-    ax.set_ylim(0, 1.05)
-    ax.set_title(f"C. privileged vs onboard objective, scale {scale.name!r}")
-    X.save_figure(NAME, scale, fig)
 
 
 if __name__ == "__main__":
