@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal, cast
 
 import gymnasium as gym
-import h5py
 import imageio.v2 as imageio
 import mujoco
 import numpy as np
@@ -32,6 +31,7 @@ from morphgym import constants as C
 from morphgym.dataset import (
     FORMAT_VERSION,
     Episode,
+    episode_groups,
     keep_first,
     read_shard_attrs,
     shard_name,
@@ -455,29 +455,25 @@ def write_videos(folder: Path, count: int) -> list[Path]:
     out = Path(folder) / "videos"
     out.mkdir(exist_ok=True)
     written: list[Path] = []
-    for path in shard_paths(folder):
-        with h5py.File(path, "r") as f:
-            for name in sorted(f["data"], key=lambda n: int(n.split("_")[1])):
-                if len(written) >= count:
-                    return written
-                g = f["data"][name]
-                model = build_model(Morphology.from_any(g.attrs["morph"]), str(g.attrs["task"]))
-                data = mujoco.MjData(model)
-                frames: list[np.ndarray] = []
-                with mujoco.Renderer(model, *C.OVERVIEW_SIZE) as renderer:
-                    h = C.OVERVIEW_SIZE[0]
-                    with mujoco.Renderer(model, h, h) as onboard:
-                        for qpos in g["qpos"][:]:
-                            data.qpos[:] = qpos
-                            mujoco.mj_forward(model, data)
-                            renderer.update_scene(data, camera="overview")
-                            onboard.update_scene(data, camera="onboard")
-                            frames.append(side_by_side(renderer.render(), onboard.render()))
-                video = out / f"{g.attrs['task']}_seed{int(g.attrs['seed'])}.mp4"
-                # imageio's stub wants List[ArrayLike] (invariant); its docs take any sequence
-                # of arrays.
-                imageio.mimwrite(video, frames, fps=int(C.CONTROL_HZ), macro_block_size=1)  # type: ignore[arg-type]
-                written.append(video)
+    for g in episode_groups(folder):
+        if len(written) >= count:
+            break
+        model = build_model(Morphology.from_any(g.attrs["morph"]), str(g.attrs["task"]))
+        data = mujoco.MjData(model)
+        frames: list[np.ndarray] = []
+        with mujoco.Renderer(model, *C.OVERVIEW_SIZE) as renderer:
+            h = C.OVERVIEW_SIZE[0]
+            with mujoco.Renderer(model, h, h) as onboard:
+                for qpos in g["qpos"][:]:
+                    data.qpos[:] = qpos
+                    mujoco.mj_forward(model, data)
+                    renderer.update_scene(data, camera="overview")
+                    onboard.update_scene(data, camera="onboard")
+                    frames.append(side_by_side(renderer.render(), onboard.render()))
+        video = out / f"{g.attrs['task']}_seed{int(g.attrs['seed'])}.mp4"
+        # imageio's stub wants List[ArrayLike] (invariant); its docs take any sequence of arrays.
+        imageio.mimwrite(video, frames, fps=int(C.CONTROL_HZ), macro_block_size=1)  # type: ignore[arg-type]
+        written.append(video)
     return written
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -133,14 +133,18 @@ def shard_paths(folder: Path) -> list[Path]:
     return sorted(Path(folder).glob(f"{SHARD_PREFIX}*{SHARD_SUFFIX}"))
 
 
-def episode_seeds(folder: Path) -> list[int]:
-    """Seeds of every episode in a dataset folder, in shard and episode order."""
-    seeds = []
+def episode_groups(folder: Path) -> Iterator[h5py.Group]:
+    """Every episode (its HDF5 group ``data/demo_<k>``) of a dataset folder, in shard and episode
+    order; a group's shard is open until the next group is drawn."""
     for path in shard_paths(folder):
         with h5py.File(path, "r") as f:
-            demos = sorted(f["data"], key=lambda name: int(name.split("_")[1]))
-            seeds += [int(f["data"][d].attrs["seed"]) for d in demos]
-    return seeds
+            for name in sorted(f["data"], key=lambda n: int(n.split("_")[1])):
+                yield f["data"][name]
+
+
+def episode_seeds(folder: Path) -> list[int]:
+    """Seeds of every episode in a dataset folder, in shard and episode order."""
+    return [int(g.attrs["seed"]) for g in episode_groups(folder)]
 
 
 def keep_first(path: Path, count: int) -> None:

@@ -14,7 +14,7 @@ import pytest
 
 from morphgym import build_mjcf, mjcf_sha1
 from morphgym.collect import CollectConfig, collect
-from morphgym.dataset import FORMAT_VERSION, episode_seeds, shard_paths
+from morphgym.dataset import FORMAT_VERSION, episode_groups, episode_seeds, shard_paths
 from morphgym.env import PRIVILEGED_SIZES
 
 SIZE = 24  # tiny images keep collection fast
@@ -37,20 +37,15 @@ def small(out, **kwargs):
 
 def read_all(folder):
     """Every episode's arrays and attributes, in dataset order."""
-    episodes = []
-    for path in shard_paths(folder):
-        with h5py.File(path, "r") as f:
-            for name in sorted(f["data"], key=lambda n: int(n.split("_")[1])):
-                g = f["data"][name]
-                episodes.append(
-                    {
-                        "seed": int(g.attrs["seed"]),
-                        "actions": g["actions"][:],
-                        "image": g["obs/image"][:],
-                        "joints": g["obs/privileged/joints"][:],
-                    }
-                )
-    return episodes
+    return [
+        {
+            "seed": int(g.attrs["seed"]),
+            "actions": g["actions"][:],
+            "image": g["obs/image"][:],
+            "joints": g["obs/privileged/joints"][:],
+        }
+        for g in episode_groups(folder)
+    ]
 
 
 def test_schema_round_trip(tmp_path):

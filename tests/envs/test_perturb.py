@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from morphgym.collect import CollectConfig, collect
-from morphgym.dataset import shard_paths
+from morphgym.dataset import episode_groups, shard_paths
 from morphgym.errors import EnvConfigError
 from morphgym.perturb import PerturbConfig, perturb
 
@@ -26,26 +26,21 @@ def reach_data(tmp_path_factory):
 
 
 def episodes(folder):
-    out = []
-    for path in shard_paths(folder):
-        with h5py.File(path, "r") as f:
-            for name in sorted(f["data"], key=lambda n: int(n.split("_")[1])):
-                g = f["data"][name]
-                out.append(
-                    {
-                        "attrs": dict(g.attrs),
-                        "actions": g["actions"][:],
-                        "ee": g["obs/privileged/ee"][:, :3],
-                        "object": g["obs/privileged/object"][:],
-                        "contact": g["obs/privileged/contact"][:],
-                        "cabinet": g["obs/privileged/cabinet"][:],
-                        "goal": g["obs/goal"][:],
-                        "image": g["obs/image"][:],
-                        "qpos": g["qpos"][:],
-                        "morph": g["obs/morph"][:],
-                    }
-                )
-    return out
+    return [
+        {
+            "attrs": dict(g.attrs),
+            "actions": g["actions"][:],
+            "ee": g["obs/privileged/ee"][:, :3],
+            "object": g["obs/privileged/object"][:],
+            "contact": g["obs/privileged/contact"][:],
+            "cabinet": g["obs/privileged/cabinet"][:],
+            "goal": g["obs/goal"][:],
+            "image": g["obs/image"][:],
+            "qpos": g["qpos"][:],
+            "morph": g["obs/morph"][:],
+        }
+        for g in episode_groups(folder)
+    ]
 
 
 def test_labels_lead_back_to_the_goal(reach_data, tmp_path):
