@@ -226,27 +226,15 @@ def search_designs(
 ) -> dict[str, Any]:
     """A search with ``policy`` (resumed if ``out`` holds one), run as the base run's search but for
     ``task``, ``objective``, ``budget`` and ``episodes``; returns its ``best.json``."""
-    from optimize.search import SearchConfig, search
+    from optimize.run import search_config
+    from optimize.search import search
 
-    settings = scale.base.search
     best = out / "best.json"
     if best.exists() and json.loads(best.read_text())["complete"] >= budget:
         print(f"experiments: search in {out} already done, skipping")
         return json.loads(best.read_text())
-    return search(
-        SearchConfig(
-            policy=policy,
-            task=task,  # type: ignore[arg-type]
-            objective=objective,  # type: ignore[arg-type]
-            budget=budget,
-            parallel=settings.parallel,
-            episodes=episodes,
-            top_k=settings.top_k,
-            top_k_episodes=settings.top_k_episodes,
-            out=out,
-            eval=EvalConfig(image_size=scale.image_size),
-        )
-    )
+    changed = {"task": task, "objective": objective, "budget": budget, "episodes": episodes}
+    return search(search_config(scale.base.updated(search=changed), policy, out))
 
 
 def best_design(best: dict[str, Any]) -> Morphology:

@@ -20,13 +20,16 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import tyro
 
 from morphgym import MorphgymError
 from optimize.errors import OptimizeError
 from optimize.run_config import PRESETS, RunConfig, RunError
+
+if TYPE_CHECKING:  # the stages import it when they run: --help stays fast
+    from optimize.search import SearchConfig
 
 Stage = Literal["collect", "train", "search", "report"]
 
@@ -188,9 +191,32 @@ def train_stage(cfg: RunConfig, folders: list[Path], timer: StageTimer) -> Path:
     return run
 
 
-def search_stage(cfg: RunConfig, policy: Path, timer: StageTimer) -> Path:
+def search_config(cfg: RunConfig, policy: Path, out: Path) -> SearchConfig:
+    """The search of ``cfg`` (its search settings and seed, the collection's image size) with
+    ``policy`` as the surrogate, into ``out``."""
     from optimize.evaluate import EvalConfig
-    from optimize.search import SearchConfig, search
+    from optimize.search import SearchConfig
+
+    settings = cfg.search
+    return SearchConfig(
+        policy=policy,
+        task=settings.task,
+        objective=settings.objective,
+        budget=settings.budget,
+        parallel=settings.parallel,
+        sampler=settings.sampler,
+        episodes=settings.episodes,
+        top_k=settings.top_k,
+        top_k_episodes=settings.top_k_episodes,
+        storage=settings.storage,
+        out=out,
+        seed=cfg.seed,
+        eval=EvalConfig(image_size=cfg.collect.image_size),
+    )
+
+
+def search_stage(cfg: RunConfig, policy: Path, timer: StageTimer) -> Path:
+    from optimize.search import search
 
     out, settings = cfg.out / "search", cfg.search
     best = out / "best.json"
@@ -198,23 +224,7 @@ def search_stage(cfg: RunConfig, policy: Path, timer: StageTimer) -> Path:
         print(f"run: search: {settings.budget} designs already evaluated in {out}, skipping")
         return out
     t0 = time.perf_counter()
-    summary = search(
-        SearchConfig(
-            policy=policy,
-            task=settings.task,
-            objective=settings.objective,
-            budget=settings.budget,
-            parallel=settings.parallel,
-            sampler=settings.sampler,
-            episodes=settings.episodes,
-            top_k=settings.top_k,
-            top_k_episodes=settings.top_k_episodes,
-            storage=settings.storage,
-            out=out,
-            seed=cfg.seed,
-            eval=EvalConfig(image_size=cfg.collect.image_size),
-        )
-    )
+    summary = search(search_config(cfg, policy, out))
     wall = time.perf_counter() - t0
     timer("search", wall, designs_per_min=round(summary["complete"] / (wall / 60), 1))
     return out
