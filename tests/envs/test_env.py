@@ -261,15 +261,20 @@ def test_render_and_record_video(tmp_path):
     assert list(tmp_path.glob("*.mp4"))
 
 
+def assert_fresh_onboard_render(env, image):
+    """``image`` is what a fresh renderer of the env's camera ``onboard`` sees now, bit for bit."""
+    u = env.unwrapped
+    with mujoco.Renderer(u.model, *image.shape[:2]) as r:
+        r.update_scene(u.data, camera="onboard")
+        np.testing.assert_array_equal(r.render(), image)
+
+
 def test_image_size_and_onboard_camera():
     """The image has the requested size and is what camera 'onboard' sees."""
     env = make("close", image_size=40)
     obs, _ = env.reset(seed=0)
     assert obs["image"].shape == (40, 40, 3) and obs["image"].dtype == np.uint8
-    u = env.unwrapped
-    with mujoco.Renderer(u.model, 40, 40) as r:
-        r.update_scene(u.data, camera="onboard")
-        np.testing.assert_array_equal(r.render(), obs["image"])
+    assert_fresh_onboard_render(env, obs["image"])
 
 
 def test_onboard_image_after_a_design_switch():
@@ -277,10 +282,7 @@ def test_onboard_image_after_a_design_switch():
     env = make("pick", image_size=40)
     env.reset(seed=0)
     obs, _ = env.reset(seed=1, options={"morph": Morphology(torso=0.2, bicep=0.3)})
-    u = env.unwrapped
-    with mujoco.Renderer(u.model, 40, 40) as r:
-        r.update_scene(u.data, camera="onboard")
-        np.testing.assert_array_equal(r.render(), obs["image"])
+    assert_fresh_onboard_render(env, obs["image"])
 
 
 def test_onboard_image_after_a_fork():
@@ -292,7 +294,4 @@ def test_onboard_image_after_a_fork():
         os._exit(0)
     os.waitpid(pid, 0)
     obs, *_ = env.step(still_action())
-    u = env.unwrapped
-    with mujoco.Renderer(u.model, 40, 40) as r:
-        r.update_scene(u.data, camera="onboard")
-        np.testing.assert_array_equal(r.render(), obs["image"])
+    assert_fresh_onboard_render(env, obs["image"])
