@@ -146,9 +146,15 @@ def test_experiment_scripts_write_their_results(tmp_path):
             assert all(abs(v * n - round(v * n)) < 1e-9 for v in rates), (n, row)
     c = json.loads((tmp_path / "out" / "c_privileged_objective.json").read_text())
     assert [r["design"] for r in c["rows"]] == ["π_R-optimised", "π_P-optimised", "human"]
-    # the reach goal's occlusion rate from the design's quality sheet (kept in the run folder)
-    assert all(0.0 <= r["goal occluded"] <= 1.0 for r in c["rows"]), c["rows"]
-    assert (tmp_path / "runs" / "tiny" / "inspect" / "human" / "sheet.json").exists()
+    # the reach goal's occlusion rate is the one measured for that design: its quality sheet's
+    # (kept in the run folder), 1 - the mean visible fraction of the goal over its expert frames
+    for r in c["rows"]:
+        key = X.design_key(Morphology.from_any(r["morph"]))
+        sheet = json.loads(
+            (tmp_path / "runs" / "tiny" / "inspect" / key / "sheet.json").read_text()
+        )
+        assert r["goal occluded"] == sheet["tasks"]["reach"]["occlusion_rate"], (key, r)
+        assert 0.0 <= r["goal occluded"] < 1.0  # the goal is seen in some frame of every design
     a = json.loads((tmp_path / "out" / "a_surrogate_fidelity.json").read_text())
     assert [r["design"] for r in a["rows"]] == ["human", "best", "random 0"]
     # the second script found the base run of the first one on disk
