@@ -40,6 +40,7 @@ from morphgym.dataset import (
 )
 from morphgym.errors import EnvConfigError
 from morphgym.experts import make_expert
+from morphgym.experts.place import INSERT_TOL
 from morphgym.mjcf import TASKS, build_model, mjcf_sha1
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
@@ -121,6 +122,7 @@ class CollectConfig:
             key["rotation_schedule"] = self.rotation_schedule
         if self.task == "place":  # its success gained a hold on 2026-12-17: older folders differ
             key["hold_steps"] = PlaceTask.hold_steps
+            key["insert_tol"] = INSERT_TOL  # the expert releases sooner since then (session 10)
         return key
 
 

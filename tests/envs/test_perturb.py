@@ -9,6 +9,7 @@ import pytest
 from morphgym.collect import CollectConfig, collect
 from morphgym.dataset import episode_groups, shard_paths
 from morphgym.errors import EnvConfigError
+from morphgym.experts.place import INSERT_TOL
 from morphgym.perturb import PerturbConfig, perturb
 
 SIZE = 24
@@ -152,7 +153,7 @@ def test_next_labels_release_the_cube_at_the_insertion_point(tmp_path):
         assert not (a["actions"][:, 7] == 1.0).any()
         np.testing.assert_array_equal(a["actions"][~opened], b["actions"][~opened])
         released = demo["ee"][demo["actions"][:, 7] == 1.0][0]  # the hand where it lets go
-        assert np.linalg.norm(b["ee"][opened] - released, axis=1).max(initial=0) < 0.05 + 0.012
+        assert np.linalg.norm(b["ee"][opened] - released, axis=1).max(initial=0) < 0.05 + INSERT_TOL
         opened_frames += opened.sum()
     assert opened_frames > 0
     with pytest.raises(EnvConfigError, match="other settings"):
