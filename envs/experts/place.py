@@ -12,7 +12,7 @@ INSERT_HEIGHT = C.TABLE_HEIGHT + C.CABINET_WALL + C.OBJECT_HALF + 0.02  # grasp 
 PRE_INSERT = 0.12  # stand-off in front of the opening [m]
 #: How near the insertion point the hand must come before the release [m]. With a loaded arm the
 #: hand lags its command by 1-3 cm there, and with 1.2 cm (before 2026-12-17, session 10) the
-#: expert crept for many steps, fingers closed, before it let go: ~940 such frames in 300
+#: expert crept for many steps, fingers closed, before it let go: ~940 such frames in 161
 #: demonstrations, which a one-frame policy imitates by creeping forever. Within 3 cm of a point
 #: 2 cm above the floor of a 24 cm cabinet the released cube lands inside all the same (32/32 human,
 #: 22/32 random designs, as with 1.2 cm; docs/results.md, "Perturbed frames on the manipulation
