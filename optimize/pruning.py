@@ -25,12 +25,15 @@ import numpy as np
 import optuna
 
 from morphgym import Morphology
+from morphgym.constants import MAX_EPISODE_STEPS
 from optimize.evaluate import EvalResult
 
 Pruner = Literal["none", "halving", "hyperband"]
 #: ``(design, task, first episode, episodes) -> EvalResult`` on episodes ``first … first + n - 1``.
 Evaluator = Callable[[Morphology, str, int, int], EvalResult]
 _RUNG = "rung_"
+#: Weight of the speed in a rung's reported value: a tie-break, far below any difference in rates.
+TIE_BREAK = 1e-6
 
 
 def rung_schedule(
@@ -146,6 +149,30 @@ class Progress:
     def value(self) -> float:
         """The running surrogate: mean over the tasks of the success rate so far."""
         return float(np.mean([r.success_rate for r in self.results.values()]))
+
+    @property
+    def speed(self) -> float:
+        """Mean over the tasks and episodes of the step budget left at success (0 for a failure)."""
+        return float(
+            np.mean(
+                [
+                    (1.0 - steps / MAX_EPISODE_STEPS) if success else 0.0
+                    for r in self.results.values()
+                    for success, steps in zip(r.successes, r.steps, strict=True)
+                ]
+            )
+        )
+
+    @property
+    def rung_value(self) -> float:
+        """What the pruner compares at a rung: :attr:`value`, ties broken by :attr:`speed`.
+
+        A rung of a few episodes leaves many designs at the same success rate (4 of 4, say), and
+        Optuna's successive halving promotes every design that ties the top quantile, so ties
+        would carry most designs to the last rung. ``TIE_BREAK · speed`` (below 10⁻⁶) orders
+        them by how fast they succeed, and never reorders two different success rates.
+        """
+        return self.value + TIE_BREAK * self.speed
 
     def add(self, results: dict[str, EvalResult]) -> None:
         self.results = {t: merge(self.results.get(t), r) for t, r in results.items()}

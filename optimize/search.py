@@ -439,9 +439,10 @@ class _Loop:
         self._next(pool, p)
 
     def _stopped(self, p: Progress) -> bool:
-        """Reports ``p``'s running success at its episodes; tells it PRUNED if the pruner says so."""
+        """Reports ``p``'s running success (ties broken by speed) at its episodes; tells it PRUNED
+        if the pruner says so."""
         if p.reported != p.episodes:
-            p.trial.report(p.value, step=p.episodes)
+            p.trial.report(p.rung_value, step=p.episodes)
             p.reported = p.episodes
         if not p.trial.should_prune():
             return False

@@ -149,6 +149,36 @@ def test_pruned_study_records_its_episodes(tmp_path, pruner):
     assert summary["env_steps"] == spent < 16 * 16 * 200
 
 
+def always_succeeds(morph: Morphology, task: str, first: int, n: int) -> EvalResult:
+    """Every episode succeeds; designs nearer TARGET succeed in fewer steps (30 … 200)."""
+    distance = float(np.sum((morph.to_array() - TARGET) ** 2))
+    seeds = tuple(range(first, first + n))
+    steps = tuple(int(30 + min(170, 400 * distance)) for _ in seeds)
+    terms = tuple({"goal_distance": distance} for _ in seeds)
+    return EvalResult(
+        task, tuple(morph.to_array()), "expert", seeds, (True,) * n, steps, terms, terms
+    )
+
+
+def test_rung_ties_are_broken_by_speed(tmp_path):
+    """Designs that all succeed tie on success rate: the pruner still stops most, by their speed.
+
+    Without the tie-break successive halving promotes every design that ties the top (all 16
+    here). The fastest design always reaches the last rung; reported values stay the rate.
+    """
+    cfg = pruned_config(tmp_path, sampler="random")
+    search(cfg, evaluator=always_succeeds)
+    trials = open_study(cfg).trials
+    complete = [t for t in trials if t.state == States.COMPLETE]
+    assert 0 < len(complete) <= len(trials) // 2
+    fastest = min(
+        trials, key=lambda t: always_succeeds(Morphology.from_any(t.params), "reach", 0, 1).steps
+    )
+    assert fastest.state == States.COMPLETE and all(t.value == 1.0 for t in complete)
+    for t in trials:
+        assert all(1.0 <= v < 1.0 + 1e-6 for v in t.intermediate_values.values())
+
+
 def test_killed_study_resumes_mid_rung(tmp_path):
     """SIGKILL inside a trial's third rung: the resume keeps every trial, repeats no finished rung."""
     log = tmp_path / "calls.jsonl"
