@@ -15,7 +15,9 @@ on training seeds 0 and 1 (docs/results.md, "Perturbed frames on the manipulatio
 Time here (2 cores, measured 2026-12-17): ``small`` collects 4 × 300 demonstrations in ~8.5 min
 (once; the perturbed frames ~0.5 min a task more), trains 6000 steps in ~7 min an arm (``*-3x``:
 ~30 min) and evaluates 4 tasks × 2 branches × 64 episodes in ~5 min an arm: ≈ 60 min for the
-default two arms. ``tiny`` (the tests) takes about three minutes.
+default two arms. ``tiny`` (the tests) takes about three minutes. ``medium`` (experiment D's at
+that scale: 1000 demonstrations a task, 12 000 steps, 128 episodes a task) is estimated from
+those at ~30 min collecting and ~60 min training the default arm; it has not been run.
 
     python examples/exp_onboard_manip.py --scale small
     python examples/exp_onboard_manip.py --scale small --arms paper target-rot target-3x --seeds 0 1
@@ -60,15 +62,22 @@ class Scale:
     eval_episodes: int  # per task, human design
 
 
+def _experiment_d(name: str) -> Scale:
+    """Experiment D's sizes at scale ``name`` (optimize.experiments.SCALES)."""
+    d = X.SCALES[name]  # type: ignore[index]
+    return Scale(
+        episodes=d.multitask_episodes,
+        steps=d.multitask_steps,
+        batch_size=d.preset.train.batch_size,
+        image_size=d.image_size,
+        eval_episodes=d.eval_episodes,
+    )
+
+
 SCALES = {
     "tiny": Scale(episodes=3, steps=20, batch_size=16, image_size=32, eval_episodes=2),
-    "small": Scale(
-        episodes=X.SCALES["small"].multitask_episodes,
-        steps=X.SCALES["small"].multitask_steps,
-        batch_size=X.SCALES["small"].preset.train.batch_size,
-        image_size=X.SCALES["small"].image_size,
-        eval_episodes=X.SCALES["small"].eval_episodes,
-    ),
+    "small": _experiment_d("small"),
+    "medium": _experiment_d("medium"),
 }
 
 #: The arms: row 0 is the paper's PRISM; ``rotation_action`` and ``steps_factor`` change the
@@ -110,8 +119,11 @@ class Args:
     """π_R on pick, place and close: collect, train and evaluate at experiment D's scale."""
 
     scale: Annotated[
-        Literal["tiny", "small"],
-        tyro.conf.arg(help="tiny (the tests, ~3 min) or small (experiment D's, ~60 min)"),
+        Literal["tiny", "small", "medium"],
+        tyro.conf.arg(
+            help="tiny (the tests, ~3 min), small (experiment D's, ~60 min) or medium "
+            "(1000 demonstrations a task, 128 episodes; ~100 min an arm estimated, not yet run)"
+        ),
     ] = "small"
     arms: Annotated[tuple[str, ...], tyro.conf.arg(help=f"arms to run, of {list(ARMS)}")] = (
         "paper",

@@ -29,7 +29,7 @@ from optimize.errors import OptimizeError
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, evaluate
 from optimize.run_config import PAPER_PRISM, PRESETS, PROJECT_PRISM, RunConfig
 
-ScaleName = Literal["tiny", "small", "paper"]  # the keys of SCALES
+ScaleName = Literal["tiny", "small", "medium", "paper"]  # the keys of SCALES
 #: ``project`` is what made π_R work (beyond the paper), ``paper`` the paper's PRISM (row 0).
 PrismName = Literal["project", "paper"]
 #: PRISM's configuration in every run of the experiments, as :meth:`RunConfig.updated` takes it.
@@ -146,6 +146,19 @@ SCALES: dict[ScaleName, Scale] = {
         multitask_steps=6000,
         multitask_budget=12,
         multitask_search_episodes=8,
+    ),
+    # Twice small (experiment D: 1000 demonstrations a task), for ~2 h per experiment here;
+    # sized from small's times, not yet run.
+    "medium": Scale(
+        name="medium",
+        eval_episodes=128,
+        data_sizes=(100, 200, 400, 800, 1600, 3200),
+        target_steps=4000,
+        extra_designs=4,
+        multitask_episodes=1000,
+        multitask_steps=12_000,
+        multitask_budget=24,
+        multitask_search_episodes=16,
     ),
     # The paper: 500k trajectories, 150² images, 1000 designs, 50 at once, 500 / 200 episodes.
     "paper": Scale(

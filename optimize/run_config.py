@@ -190,7 +190,7 @@ _PAPER_SCALE = RunConfig(
     ),
 )
 
-#: tiny (seconds: the experiments' tests), quick (the default), small and paper train PRISM as this
+#: tiny (seconds: the experiments' tests), quick (the default), small, medium and paper train PRISM as this
 #: project does (:data:`PROJECT_PRISM`); paper-faithful is the paper's scale with the paper's PRISM.
 PRESETS: dict[str, RunConfig] = {
     # the numbers mean nothing; experiments A–D at --scale tiny start from it
@@ -209,6 +209,15 @@ PRESETS: dict[str, RunConfig] = {
         # 3x the 10 000 of the published A–D: 0.64 against 0.50 (results.md)
         train=TrainSettings(steps=30_000),
         search=SearchSettings(budget=20, episodes=24, top_k=3, top_k_episodes=64),
+    ),
+    # twice small's data, training and search, sized for experiments of ~2 h each here (issue 13);
+    # not yet run end to end: ~80 min estimated from small's stage times (collect 12, perturb 6,
+    # train 35, search ~25)
+    "medium": RunConfig(
+        out=Path("runs/medium"),
+        collect=CollectSettings(episodes=10_000),
+        train=TrainSettings(steps=60_000),
+        search=SearchSettings(budget=40, episodes=32, top_k=3, top_k_episodes=128),
     ),
     "paper": _PAPER_SCALE,
     "paper-faithful": _PAPER_SCALE.updated(out="runs/paper-faithful", **PAPER_PRISM),

@@ -1,6 +1,7 @@
 """The experiment machinery of ``optimize.experiments`` and the four scripts under ``examples/``."""
 
 import dataclasses
+import itertools
 import json
 import math
 import os
@@ -52,12 +53,39 @@ def test_every_scale_is_consistent():
     )
 
 
+def test_scales_grow_from_tiny_to_the_paper():
+    """Every size of a scale is at least the one below it: tiny ≤ small ≤ medium ≤ paper."""
+    order = ["tiny", "small", "medium", "paper"]
+    assert sorted(X.SCALES) == sorted(order)
+
+    def sizes(scale: X.Scale) -> list[int]:
+        base = scale.base
+        return [
+            base.collect.episodes,
+            base.train.steps,
+            base.search.budget,
+            base.search.episodes,
+            scale.eval_episodes,
+            max(scale.data_sizes),
+            scale.target_steps,
+            scale.multitask_episodes,
+            scale.multitask_steps,
+            scale.multitask_budget,
+            scale.multitask_search_episodes,
+        ]
+
+    for lower, upper in itertools.pairwise(order):
+        small, large = sizes(X.SCALES[lower]), sizes(X.SCALES[upper])
+        assert all(a <= b for a, b in zip(small, large, strict=True)), (lower, upper, small, large)
+
+
 #: The base runs' numbers as each scale wrote them before they came from magic run's presets:
 #: episodes, training steps, batch, image side, encoder, workers (= designs at once), budget,
 #: search episodes, top k and its episodes.
 BASE_NUMBERS = {
     "tiny": (16, 30, 16, 32, "small", 2, 3, 2, 1, 4),
     "small": (5000, 30000, 64, 64, "small", 2, 20, 24, 3, 64),
+    "medium": (10_000, 60_000, 64, 64, "small", 2, 40, 32, 3, 128),
     "paper": (125_000, 500_000, 256, 150, "wide", 50, 1000, 500, 10, 500),
 }
 

@@ -109,7 +109,13 @@ def test_presets_and_config_files(tmp_path):
     paper, rest = _split_config(["--config", "paper", "--search.budget", "5"])
     assert paper.search.budget == 1000 and paper.search.parallel == 50
     assert paper.collect.image_size == 150
-    for name in ("tiny", "quick", "small", "paper"):  # the project's PRISM, beyond the paper
+    for name in (
+        "tiny",
+        "quick",
+        "small",
+        "medium",
+        "paper",
+    ):  # the project's PRISM, beyond the paper
         preset = PRESETS[name]
         assert (preset.train.rotation_action, preset.collect.perturb_frames) == ("target", 32)
     faithful, _ = _split_config(["--config", "paper-faithful"])  # the paper's PRISM, its scale
