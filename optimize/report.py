@@ -544,6 +544,8 @@ def write_report(cfg: ReportConfig) -> Path:
     page.write_text(_markdown(cfg, scfg, study, human, top, importances, outcomes))
     numbers = {
         "study": cfg.study,
+        "config": json.loads(json.dumps(dataclasses.asdict(cfg), default=str)),
+        "search_config": scfg.to_stored(),  # as resolved with the overrides: what was evaluated
         "objective": scfg.objective,
         "designs": [
             {

@@ -555,6 +555,7 @@ def summarize(
     rows.sort(key=lambda r: r["value"], reverse=True)
     summary = {
         "study": cfg.study,
+        "config": cfg.to_stored(),  # SearchConfig.from_stored reads it back
         "task": cfg.task,
         "objective": cfg.objective,
         "trials": len(study.trials),

@@ -111,7 +111,11 @@ def test_study_of_before_the_nesting_reports_the_same(tmp_path):
     old = write_report(dataclasses.replace(report, out=tmp_path / "flat"))
     assert old.read_text() == page
     numbers = [json.loads((tmp_path / d / "report.json").read_text()) for d in ("nested", "flat")]
-    assert numbers[0] == numbers[1]
+    assert [n.pop("config")["out"] for n in numbers] == [
+        str(tmp_path / d) for d in ("nested", "flat")
+    ]
+    assert numbers[0] == numbers[1]  # the search config resolved from either form included
+    assert SearchConfig.from_stored(numbers[0]["search_config"], out=cfg.out) == cfg
 
 
 def test_missing_study_names_what_exists(tiny_study, tmp_path):

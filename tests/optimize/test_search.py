@@ -179,6 +179,8 @@ def test_study_without_a_complete_trial_raises(tmp_path):
         search(cfg, objective=crash)
     best = json.loads((tmp_path / "best.json").read_text())
     assert (best["complete"], best["failed"], best["best"]) == (0, 3, None)
+    # best.json carries the resolved config, which reads back as the search's (out aside)
+    assert SearchConfig.from_stored(best["config"], out=tmp_path) == cfg
 
 
 def test_sqlite_storage_runs_and_resumes(tmp_path):
