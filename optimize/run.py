@@ -197,21 +197,14 @@ def search_config(cfg: RunConfig, policy: Path, out: Path) -> SearchConfig:
     from optimize.evaluate import EvalConfig
     from optimize.search import SearchConfig
 
-    settings = cfg.search
+    fields = {f.name: getattr(cfg.search, f.name) for f in dataclasses.fields(cfg.search)}
+    evaluation = dataclasses.asdict(fields.pop("eval"))
     return SearchConfig(
+        **fields,
         policy=policy,
-        task=settings.task,
-        objective=settings.objective,
-        budget=settings.budget,
-        parallel=settings.parallel,
-        sampler=settings.sampler,
-        episodes=settings.episodes,
-        top_k=settings.top_k,
-        top_k_episodes=settings.top_k_episodes,
-        storage=settings.storage,
         out=out,
         seed=cfg.seed,
-        eval=EvalConfig(image_size=cfg.collect.image_size),
+        eval=EvalConfig(image_size=cfg.collect.image_size, **evaluation),
     )
 
 

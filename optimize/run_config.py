@@ -91,6 +91,21 @@ class TrainSettings:
 
 
 @dataclasses.dataclass(frozen=True)
+class EvalSettings:
+    """How the search runs a design's episodes (``optimize.evaluate.EvalConfig``'s settings that a
+    run chooses: its image side is the collection's, its mode, episodes and seed the search's)."""
+
+    workers: Annotated[int, flag("evaluator workers per design")] = 1
+    envs_per_worker: Annotated[int, flag("envs stepped together per worker")] = 8
+    backend: Annotated[Literal["process", "ray"], flag("evaluator workers: processes or Ray")] = (
+        "process"
+    )
+    precision: Annotated[
+        Literal["float32", "bfloat16"], flag("the policy's image convolutions")
+    ] = "float32"
+
+
+@dataclasses.dataclass(frozen=True)
 class SearchSettings:
     """The morphology search (magic optimize) with the trained policy as the surrogate."""
 
@@ -107,6 +122,12 @@ class SearchSettings:
     top_k: Annotated[int, flag("best designs re-evaluated", "top_k")] = 2
     top_k_episodes: Annotated[int, flag("episodes of the re-evaluation", "top_k_episodes")] = 32
     storage: Annotated[str | None, flag("Optuna storage URL", "storage")] = None
+    pruner: Annotated[
+        Literal["none", "halving", "hyperband"], flag("stop poor designs early (optimize.pruning)")
+    ] = "none"
+    min_resource: Annotated[int, flag("episodes per task of a pruner's first rung")] = 4
+    reduction_factor: Annotated[int, flag("a pruner's η: rungs grow by it, 1/η go on")] = 4
+    eval: EvalSettings = dataclasses.field(default_factory=EvalSettings)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,9 +171,21 @@ class RunConfig:
         if "out" in direct:
             direct["out"] = Path(direct["out"])
         for stage, values in stages.items():
-            plain = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-            direct[stage] = dataclasses.replace(getattr(self, stage), **plain)
+            settings = getattr(self, stage)
+            plain = {k: _plain(getattr(settings, k), v) for k, v in values.items()}
+            direct[stage] = dataclasses.replace(settings, **plain)
         return dataclasses.replace(self, **direct)
+
+
+def _plain(current: Any, value: Any) -> Any:
+    """``value`` as a field that now holds ``current``: a list a tuple, a dict over a nested
+    settings dataclass (``search.eval``) that dataclass with those fields replaced."""
+    if dataclasses.is_dataclass(current) and isinstance(value, dict):
+        known = {f.name for f in dataclasses.fields(current)}
+        if unknown := sorted(set(value) - known):
+            raise RunError(f"unknown fields {unknown} in {type(current).__name__}")
+        return dataclasses.replace(current, **value)  # type: ignore[type-var]
+    return tuple(value) if isinstance(value, list) else value
 
 
 #: The stages' settings, by their field of :class:`RunConfig`.

@@ -231,3 +231,37 @@ def test_every_flat_name_has_its_alias():
     assert sorted(flat_names(_STAGES)) == sorted(
         f[2:].replace("-", "_") for f, _, _ in FLAT_AND_NESTED
     )
+
+
+def test_run_sets_the_search_evaluator_and_pruner(tmp_path):
+    """``magic run --search.eval.workers 3 --search.pruner halving``: the search stage's
+    SearchConfig gets them, its image side stays the collection's; a config file may nest them."""
+    from optimize.run import search_config
+
+    args = ["--search.eval.workers", "3", "--search.eval.precision", "bfloat16"]
+    args += [
+        "--search.pruner",
+        "halving",
+        "--search.min-resource",
+        "2",
+        "--collect.image-size",
+        "48",
+    ]
+    cfg = tyro.cli(RunConfig, args=args, default=PRESETS["quick"])
+    search = search_config(cfg, tmp_path / "policy", tmp_path / "search")
+    assert (search.pruner, search.min_resource, search.rungs) == ("halving", 2, (2, 8, 16))
+    assert (search.eval.workers, search.eval.precision, search.eval.image_size) == (
+        3,
+        "bfloat16",
+        48,
+    )
+    assert search.eval.envs_per_worker == 8 and search.parallel == cfg.search.parallel
+    path = tmp_path / "cfg.json"
+    path.write_text(json.dumps({"search": {"pruner": "halving", "eval": {"workers": 3}}}))
+    assert _split_config(["--config", str(path)])[0].search.eval.workers == 3
+    path.write_text(json.dumps({"search": {"eval": {"workerz": 3}}}))
+    with pytest.raises(RunError, match=r"unknown fields \['workerz'\] in EvalSettings"):
+        _split_config(["--config", str(path)])
+    # without them the search is the one of before: no pruner, one worker, 8 envs
+    plain = search_config(PRESETS["quick"], tmp_path / "policy", tmp_path / "search")
+    assert (plain.pruner, plain.eval.workers, plain.eval.envs_per_worker) == ("none", 1, 8)
