@@ -7,11 +7,14 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+import optuna
 import pytest
 import tyro
 
+from morphgym import LINKS
 from optimize.run import PRESETS, RunConfig, RunError, _split_config, run
 from optimize.run_config import CollectSettings, SearchSettings, TrainSettings
+from optimize.search import study_storage
 
 TINY = RunConfig(
     collect=CollectSettings(episodes=2, perturb_frames=2, image_size=24, workers=1),
@@ -49,6 +52,17 @@ def pinned_numbers(out: Path) -> dict:
         "best_trial": best["best"]["trial"],
         "best_value": best["best"]["value"],
         "best_morph": best["best"]["morph"],
+        # every trial: its design (the sampler's draws), value and closed-loop final distance
+        "trials": [
+            {
+                "morph": [round(t.params[k], 6) for k in LINKS],
+                "value": t.value,
+                "final_distance": t.user_attrs["diagnostics"]["reach"]["final"]["goal_distance"],
+            }
+            for t in optuna.load_study(
+                study_name="magic", storage=study_storage(out / "search")
+            ).trials
+        ],
     }
     return numbers
 
@@ -74,6 +88,11 @@ def assert_pinned(numbers: dict) -> None:
     assert search["human_final_distance"] == pytest.approx(want["human_final_distance"], rel=0.05)
     for joint, delta in want["best_morph"].items():
         assert search["best_morph"][joint] == pytest.approx(delta, abs=1e-6), joint
+    assert len(search["trials"]) == len(want["trials"])
+    for trial, pinned_trial in zip(search["trials"], want["trials"], strict=True):
+        np.testing.assert_allclose(trial["morph"], pinned_trial["morph"], atol=1e-6)
+        assert trial["value"] == pinned_trial["value"]
+        assert trial["final_distance"] == pytest.approx(pinned_trial["final_distance"], rel=0.05)
 
 
 @pytest.mark.slow
