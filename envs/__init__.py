@@ -4,8 +4,9 @@ What lives here: the design (``morphology``, ``constants``) and its MJCF (``mjcf
 (``env``: the Gymnasium API, observation and action; ``tasks``: each task's start and success;
 ``writer``: the start written into the simulator, the arm placed by IK; ``scene``: state readers;
 ``controller``: mink IK; ``rendering``); the task table (``task_table``), registration, vector envs
-and wrappers; the scripted experts (``experts``); data (``collect``, ``dataset``, ``perturb``) and
-the design inspection (``inspection``, ``demo``). It never imports torch.
+and wrappers; the scripted experts (``experts``); data (``collect``, ``dataset``, ``perturb``;
+``schema``: the privileged state's table and the dataset format) and the design inspection
+(``inspection``, ``demo``). It never imports torch.
 """
 
 from __future__ import annotations

@@ -29,7 +29,6 @@ from tqdm import tqdm
 
 from morphgym import constants as C
 from morphgym.dataset import (
-    FORMAT_VERSION,
     Episode,
     episode_groups,
     keep_first,
@@ -45,6 +44,7 @@ from morphgym.mjcf import TASKS, build_model, mjcf_sha1
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
 from morphgym.rendering import side_by_side
+from morphgym.schema import FORMAT_VERSION
 from morphgym.spatial import axis_angle_quat, quat_mul
 from morphgym.tasks.place import PlaceTask
 

@@ -147,12 +147,30 @@ OBJECT_Y: Final[tuple[float, float]] = (-0.20, 0.20)
 REACH_GOAL_X: Final[tuple[float, float]] = (0.34, 0.52)
 REACH_GOAL_Y: Final[tuple[float, float]] = (-0.25, 0.25)
 REACH_GOAL_Z: Final[tuple[float, float]] = (TABLE_HEIGHT + 0.12, TABLE_HEIGHT + 0.40)
+#: Reach: the start gripper points down, turned about the vertical by up to ± this [rad].
+REACH_START_YAW: Final[float] = 0.5
+
+#: Pick: the cube's yaw on the table, ± this [rad]; where the open hand starts, pointing down: its xy
+#: offset from the cube's, ± this [m], its height above the table [m] and its turn about the vertical,
+#: ± this [rad].
+PICK_OBJECT_YAW: Final[float] = math.pi / 4
+PICK_HOVER_XY: Final[float] = 0.04
+PICK_HOVER_HEIGHT: Final[tuple[float, float]] = (0.10, 0.17)
+PICK_START_YAW: Final[float] = 0.3
 
 #: Place: the goal door's opening [rad]; where the arm holds the cube: x, y and height above the table [m].
 PLACE_DOOR_OPEN: Final[tuple[float, float]] = (1.4, 1.7)
 PLACE_HOLD_X: Final[tuple[float, float]] = (0.38, 0.48)
 PLACE_HOLD_Y: Final[tuple[float, float]] = (-0.10, 0.10)
 PLACE_HOLD_HEIGHT: Final[tuple[float, float]] = (0.16, 0.24)
+#: Place: the holding gripper starts pointing down, turned about the vertical by up to ± this [rad].
+PLACE_START_YAW: Final[float] = 0.3
+#: Place: at the release pose the cube's bottom is this far above the cabinet's floor [m].
+PLACE_CLEARANCE: Final[float] = 0.01
+#: After a place (the close task's start): the ee this far in front of the cabinets' front face and
+#: this high above the table, gripper pointing forward [m].
+POST_PLACE_STANDOFF: Final[float] = 0.07
+POST_PLACE_HEIGHT: Final[float] = 0.09
 #: Close: the goal door's opening [rad]; the cube's and the hand's scatter about their spots [m].
 CLOSE_DOOR_OPEN: Final[tuple[float, float]] = (1.2, 1.6)
 CLOSE_SCATTER: Final[float] = 0.02

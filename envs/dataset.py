@@ -11,10 +11,9 @@ from typing import Any
 import h5py
 import numpy as np
 
-from morphgym.env import PRIVILEGED_KEYS
+# FORMAT and FORMAT_VERSION stay importable from here, where they lived before morphgym.schema.
+from morphgym.schema import FORMAT, FORMAT_VERSION, PRIVILEGED_KEYS
 
-FORMAT = "morphgym-dataset"
-FORMAT_VERSION = 2  # 2: privileged ee_cmd
 SHARD_PREFIX = "shard-"
 SHARD_SUFFIX = ".hdf5"
 #: How an episode was made (episode attribute ``source``).

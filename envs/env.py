@@ -16,21 +16,11 @@ from morphgym.mjcf import TASKS, build_model
 from morphgym.morphology import MorphLike, Morphology
 from morphgym.rendering import CameraRenderer
 from morphgym.scene import Scene
+from morphgym.schema import PRIVILEGED_KEYS, PRIVILEGED_SIZES  # also importable from here
 from morphgym.spatial import quat_conj, quat_mul, shorten_rotation
 from morphgym.task_table import EXPERTS, TASK_CLASSES
 from morphgym.writer import SceneWriter
 
-PRIVILEGED_SIZES: dict[str, int] = {
-    "joints": 8,
-    "ee": 9,
-    "ee_goal": 7,
-    "object": 7,
-    "contact": 2,
-    "cabinet": 2,
-    "ee_cmd": 7,
-}
-# The order of the observation and of the datasets.
-PRIVILEGED_KEYS: tuple[str, ...] = tuple(PRIVILEGED_SIZES)
 ACTION_LOW = np.array([-C.MAX_TRANSLATION_STEP] * 3 + [-1.0] * 4 + [0.0], dtype=np.float32)
 ACTION_HIGH = np.array([C.MAX_TRANSLATION_STEP] * 3 + [1.0] * 4 + [1.0], dtype=np.float32)
 IMAGE_SIZE_RANGE = (16, 1024)  # [px]

@@ -15,8 +15,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from morphgym.env import PRIVILEGED_KEYS
 from morphgym.errors import EnvConfigError
+from morphgym.schema import PRIVILEGED_KEYS
 
 #: Name of the Box that concatenates the selected privileged entries.
 STATE_KEY = "state"

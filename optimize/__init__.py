@@ -7,6 +7,22 @@ torch until a policy is loaded.
 ``evaluate``, ``search``, ``dagger`` and ``run`` are both functions and submodules; here they are the
 functions (``optimize.search(cfg)``). For the module, write ``from optimize.search import ...`` or
 ``importlib.import_module("optimize.search")``: ``import optimize.search as m`` gives the function.
+
+What lives here:
+
+- ``evaluate``: the surrogate: a policy's (or the expert's) success rate on one design.
+- ``pruning``: multi-fidelity evaluation: rungs of paired episodes for Optuna's pruners.
+- ``search``: the morphology search (``magic optimize``): Optuna over the seven link deltas.
+- ``vizier_sampler``: an Optuna sampler backed by OSS Vizier (the extra ``morphgym[vizier]``).
+- ``ray_backend``: the evaluator's ``backend="ray"``: a function over argument tuples as Ray tasks.
+- ``report``: ``magic report``: a search's best designs against the human design, as a folder.
+- ``dagger``: DAgger rounds (``magic dagger``): roll out a policy, relabel with the expert, retrain.
+- ``run_config``: ``magic run``'s ``RunConfig`` of four stage settings, and its presets.
+- ``run``: ``magic run``: the whole pipeline, collection → PRISM → search → report.
+- ``experiments``: the paper's experiments A–D, as functions the scripts under ``examples/`` call.
+- ``flags``: nested configs' command-line flags and the flat names they had before the nesting.
+- ``cli``: the ``magic`` command, which dispatches to the subcommand of each stage.
+- ``errors``: ``OptimizeError``, base of each module's error (``SearchError``, ``RunError``, …).
 """
 
 from __future__ import annotations

@@ -378,7 +378,7 @@ def spearman(x: Sequence[float], y: Sequence[float]) -> float:
         return r
 
     if len(x) != len(y) or len(x) < 2:
-        raise ValueError(
+        raise OptimizeError(
             f"spearman needs two sequences of the same length >= 2, got {len(x)}, {len(y)}"
         )
     rx, ry = ranks(x), ranks(y)

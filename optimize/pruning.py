@@ -26,6 +26,7 @@ import optuna
 
 from morphgym import Morphology
 from morphgym.constants import MAX_EPISODE_STEPS
+from optimize.errors import SearchError
 from optimize.evaluate import EvalResult
 
 Pruner = Literal["none", "halving", "hyperband"]
@@ -65,7 +66,7 @@ def make_pruner(
             max_resource=max(episodes, min_resource),
             reduction_factor=reduction_factor,
         )
-    raise ValueError(
+    raise SearchError(
         f"unknown pruner {pruner!r}; valid pruners are ['none', 'halving', 'hyperband']"
     )
 

@@ -84,9 +84,9 @@ class ReportConfig:
     def __post_init__(self) -> None:
         for name in ("top_k", "video_steps"):
             if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+                raise ReportError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.episodes is not None and self.episodes < 1:
-            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+            raise ReportError(f"episodes must be >= 1, got {self.episodes}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,7 +137,7 @@ def search_config(cfg: ReportConfig, study: optuna.Study) -> SearchConfig:
     overrides = {"study": cfg.study, "storage": cfg.storage, "out": cfg.search_dir}
     try:
         return SearchConfig.from_stored(stored, objective=objective, policy=policy, **overrides)
-    except ValueError as exc:
+    except OptimizeError as exc:
         raise ReportError(f"objective {objective!r}: {exc}") from None
 
 

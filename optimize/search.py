@@ -31,7 +31,7 @@ import tyro
 from tqdm import tqdm
 
 from morphgym import DELTA_RANGES, LINKS, TASKS, Morphology
-from optimize.errors import OptimizeError
+from optimize.errors import SearchError
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, evaluate
 from optimize.flags import split_fields
 from optimize.pruning import (
@@ -54,10 +54,6 @@ TASK_GROUPS: dict[str, tuple[str, ...]] = {
     "all": TASKS,
 }
 Objective = Callable[[Morphology], float]
-
-
-class SearchError(OptimizeError):
-    """A policy, storage or study the search cannot work from."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,16 +109,16 @@ class SearchConfig:
 
     def __post_init__(self) -> None:
         if (self.policy is None) != (self.objective == "expert"):
-            raise ValueError(
+            raise SearchError(
                 "--policy is needed for objectives onboard/privileged, and not for expert"
             )
         for name in ("budget", "parallel", "episodes", "min_resource", "top_k_episodes"):
             if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+                raise SearchError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.reduction_factor < 2:
-            raise ValueError(f"reduction_factor must be >= 2, got {self.reduction_factor}")
+            raise SearchError(f"reduction_factor must be >= 2, got {self.reduction_factor}")
         if self.pruner not in ("none", "halving", "hyperband"):
-            raise ValueError(
+            raise SearchError(
                 f"pruner {self.pruner!r} is not one of ['none', 'halving', 'hyperband']"
             )
         # What a design is scored on is the search's own: the objective's branch on its held-out
@@ -154,7 +150,8 @@ class SearchConfig:
         out; ``policy`` and ``out`` become paths.
 
         Raises:
-            ValueError: the fields make no valid config (an onboard objective without a policy, …).
+            SearchError: the fields make no valid config (an onboard objective without a policy, …).
+            EvaluationError: the ``eval`` fields make no valid :class:`EvalConfig`.
         """
         top = {f.name for f in dataclasses.fields(cls)} - {"eval"}
         direct, nested, _ = split_fields({**stored, **fields}, top, {"eval": EvalConfig})
@@ -181,7 +178,7 @@ def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:
         "vizier": lambda: _vizier_sampler(seed),
     }
     if name not in samplers:
-        raise ValueError(f"unknown sampler {name!r}; valid samplers are {sorted(samplers)}")
+        raise SearchError(f"unknown sampler {name!r}; valid samplers are {sorted(samplers)}")
     return samplers[name]()
 
 

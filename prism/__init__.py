@@ -7,6 +7,21 @@ imports the simulator.
     Trainer(PRISMConfig(out="runs/pick", steps=2000)).fit("data/pick")
     policy = load_policy("runs/pick")
     action = policy.act(obs, mode="onboard")
+
+What lives here:
+
+- `config`: `PRISMConfig` (with `ModelConfig`, `AugmentConfig`), the one object the `Trainer` takes.
+- `schema`: the data contract: dataset format, privileged keys and widths, the action layout.
+- `data`: `PrismDataset` over HDF5 shards and the `StepBatchSampler` that draws its batches.
+- `stats`: the normalisation `Statistics`, computed once from a dataset and saved with the model.
+- `augment`: occlusion augmentation (Cutout / CoarseDropout) of onboard images, in torch.
+- `model`: `MagicModel`: the encoders R (onboard), P (privileged), M (morphology) and the head π.
+- `losses`: the PRISM losses: behaviour cloning and latent alignment.
+- `trainer`: the `Trainer`: one run of a regime on a dataset, logged, checkpointed, resumable.
+- `checkpoint`: the one-file checkpoint, loadable with `torch.load(weights_only=True)`.
+- `policy`: `Policy` (π_R onboard, π_P privileged) acting on env observations, and `load_policy`.
+- `cli`: `magic train`, its options generated from `PRISMConfig`.
+- `errors`: `PrismError` and its subclasses.
 """
 
 from prism.augment import augment_images

@@ -1,4 +1,15 @@
-"""Scripted experts for the four tasks, and ``make_expert``."""
+"""Scripted experts for the four tasks, and ``make_expert``.
+
+What lives here:
+
+- ``base``: ``Expert``: ``Waypoint``s through the env's own IK; ``FAILURE_REASONS`` of a missed one.
+- ``reach``: ``ReachExpert``: straight to the goal pose, then stay.
+- ``pick``: ``PickExpert``: approach above the cube, descend, close the fingers, lift.
+- ``place``: ``PlaceExpert``: carry into the open cabinet, gripper horizontal; release, retract.
+- ``close``: ``CloseExpert``: rise, pass over the open door, push it shut along its arc.
+
+``make_expert`` (here) picks the one of an env's task from ``morphgym.task_table.EXPERTS``.
+"""
 
 from __future__ import annotations
 

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any, Literal, cast
 import mujoco
 import numpy as np
 
+from morphgym.errors import EnvConfigError
 from morphgym.spatial import quat_angle, quat_conj, quat_mul, shorten_rotation
 
 if TYPE_CHECKING:
@@ -77,7 +78,7 @@ class Expert(abc.ABC):
 
     def __init__(self, env: gym.Env, rotation_schedule: RotationSchedule = "fast") -> None:
         if rotation_schedule not in ROTATION_SCHEDULES:
-            raise ValueError(
+            raise EnvConfigError(
                 f"rotation_schedule={rotation_schedule!r} is not one of {list(ROTATION_SCHEDULES)}"
             )
         self.rotation_schedule = rotation_schedule

@@ -29,12 +29,12 @@ class PickTask(Task):
 
     def setup(self, writer: SceneWriter, rng: np.random.Generator) -> None:
         xy = np.array([rng.uniform(*C.OBJECT_X), rng.uniform(*C.OBJECT_Y)])
-        yaw = rng.uniform(-np.pi / 4, np.pi / 4)
+        yaw = rng.uniform(-C.PICK_OBJECT_YAW, C.PICK_OBJECT_YAW)
         writer.set_object(np.array([*xy, C.TABLE_HEIGHT + C.OBJECT_HALF]), yaw_quat(yaw))
-        above = np.array(
-            [*(xy + rng.uniform(-0.04, 0.04, size=2)), C.TABLE_HEIGHT + rng.uniform(0.10, 0.17)]
-        )
-        writer.place_arm(above, down_quat(rng.uniform(-0.3, 0.3)), home="down")
+        offset = rng.uniform(-C.PICK_HOVER_XY, C.PICK_HOVER_XY, size=2)
+        above = np.array([*(xy + offset), C.TABLE_HEIGHT + rng.uniform(*C.PICK_HOVER_HEIGHT)])
+        hand_yaw = rng.uniform(-C.PICK_START_YAW, C.PICK_START_YAW)
+        writer.place_arm(above, down_quat(hand_yaw), home="down")
         writer.set_fingers(1.0)
 
     def ee_goal(self, scene: Scene, data: mujoco.MjData) -> np.ndarray:

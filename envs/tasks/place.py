@@ -43,13 +43,15 @@ class PlaceTask(Task):
                 C.TABLE_HEIGHT + rng.uniform(*C.PLACE_HOLD_HEIGHT),
             ]
         )
-        writer.place_arm(hold, down_quat(rng.uniform(-0.3, 0.3)), home="down")
+        hand_yaw = rng.uniform(-C.PLACE_START_YAW, C.PLACE_START_YAW)
+        writer.place_arm(hold, down_quat(hand_yaw), home="down")
         writer.hold_object()
 
     def ee_goal(self, scene: Scene, data: mujoco.MjData) -> np.ndarray:
         center = scene.interior_center(data, self.cabinet)
         floor = C.TABLE_HEIGHT + C.CABINET_WALL
-        return np.concatenate([[center[0], center[1], floor + C.OBJECT_HALF + 0.01], place_quat()])
+        release_z = floor + C.OBJECT_HALF + C.PLACE_CLEARANCE
+        return np.concatenate([[center[0], center[1], release_z], place_quat()])
 
     def condition(self, scene: Scene, data: mujoco.MjData) -> tuple[bool, dict[str, float]]:
         obj = scene.object_pose(data)[:3]
@@ -68,4 +70,5 @@ class PlaceTask(Task):
 # Used by the close task: the ee just outside the goal cabinet after a release.
 def post_place_pose(center: np.ndarray) -> np.ndarray:
     front = C.CABINET_CENTERS_XY[0][0] - C.CABINET_SIZE[0] / 2
-    return np.concatenate([[front - 0.07, center[1], C.TABLE_HEIGHT + 0.09], QUAT_FORWARD])
+    x = front - C.POST_PLACE_STANDOFF
+    return np.concatenate([[x, center[1], C.TABLE_HEIGHT + C.POST_PLACE_HEIGHT], QUAT_FORWARD])

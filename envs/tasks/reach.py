@@ -42,7 +42,9 @@ class ReachTask(Task):
         scene, data = writer.scene, writer.data
         data.mocap_pos[scene.goal_mocap] = position
         data.mocap_quat[scene.goal_mocap] = QUAT_DOWN
-        writer.place_arm(_workspace_point(rng), down_quat(rng.uniform(-0.5, 0.5)), home="down")
+        start = _workspace_point(rng)
+        hand_yaw = rng.uniform(-C.REACH_START_YAW, C.REACH_START_YAW)
+        writer.place_arm(start, down_quat(hand_yaw), home="down")
         writer.perturb_arm(rng, JOINT_NOISE)
 
     def goal_observation(self) -> np.ndarray:

@@ -63,9 +63,9 @@ def test_prism_schema_has_the_table_order():
 
 
 def test_prism_schema_has_the_env_privileged_table():
-    """prism's copy of the privileged table is the env's (the writer's): names, order, widths and
+    """prism's copy of the privileged table is morphgym's (the writer's): names, order, widths and
     types; and the widths are those of the env's observation space."""
-    from morphgym.env import PRIVILEGED_KEYS, PRIVILEGED_SIZES
+    from morphgym.schema import PRIVILEGED_KEYS, PRIVILEGED_SIZES
     from prism import schema
 
     assert schema.PRIVILEGED_SIZES == PRIVILEGED_SIZES
@@ -77,6 +77,25 @@ def test_prism_schema_has_the_env_privileged_table():
         assert {k: space[k].shape for k in space} == {k: (w,) for k, w in PRIVILEGED_SIZES.items()}
     finally:
         env.close()
+
+
+def test_prism_schema_has_the_dataset_format():
+    """prism reads the format name and version that morphgym's writer stamps on every file."""
+    from morphgym.schema import FORMAT, FORMAT_VERSION
+    from prism import schema
+
+    assert (schema.DATASET_FORMAT, schema.DATASET_FORMAT_VERSION) == (FORMAT, FORMAT_VERSION)
+    assert (FORMAT, FORMAT_VERSION) == ("morphgym-dataset", 2)  # docs/dataset.md's title
+
+
+def test_old_modules_still_export_the_schema():
+    """morphgym.env and morphgym.dataset re-export the schema's names, the same objects."""
+    from morphgym import dataset, env, schema
+
+    assert env.PRIVILEGED_SIZES is schema.PRIVILEGED_SIZES
+    assert env.PRIVILEGED_KEYS is schema.PRIVILEGED_KEYS
+    assert dataset.PRIVILEGED_KEYS is schema.PRIVILEGED_KEYS
+    assert (dataset.FORMAT, dataset.FORMAT_VERSION) == (schema.FORMAT, schema.FORMAT_VERSION)
 
 
 @pytest.mark.parametrize("task", ROWS)

@@ -83,13 +83,15 @@ def test_evaluator_is_paired_and_deterministic():
 
 
 def test_bad_evaluator_arguments():
-    """Bad task, mode or missing policy name what is expected."""
+    """Bad task, mode, missing policy or search config name what is expected."""
     with pytest.raises(ValueError, match="unknown task"):
         evaluate(None, None, "stack", mode="expert")
     with pytest.raises(ValueError, match="give a policy"):
         evaluate(None, None, "reach", mode="onboard")
     with pytest.raises(ValueError, match="--policy is needed"):
         SearchConfig(objective="onboard")
+    with pytest.raises(SearchError, match="reduction_factor must be >= 2, got 1"):
+        SearchConfig(objective="expert", reduction_factor=1)
     with pytest.raises(ValueError, match="precision 'float16' is not 'float32' or 'bfloat16'"):
         evaluate("runs/any", None, "reach", precision="float16")  # type: ignore[arg-type]
     with pytest.raises(EvaluationError, match=r"unknown evaluate option\(s\) \['episode'\]"):
