@@ -45,7 +45,7 @@ from optimize import experiments as X
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, wilson_interval
 from optimize.run import StageTimer, collect_stage, perturb_stage_name, perturbed_tasks
 from optimize.run_config import CollectSettings, RunConfig
-from prism import PRISMConfig, PrismDataset
+from prism import ModelConfig, PRISMConfig, PrismDataset
 
 NAME = "onboard_manip"
 MANIPULATION = TASKS[1:]
@@ -108,6 +108,22 @@ ARMS: dict[str, dict[str, Any]] = {
         "perturb_tasks": TASKS,
         "perturb_labels": "next",
         "steps_factor": 3,
+    },
+    # the default arm with encoder R keeping where things are: a spatial soft-argmax of 32
+    # keypoints (Levine et al. 2016), or CoordConv's two pixel-coordinate channels; not yet run
+    "perturb-all-target-3x-keypoint": {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": TASKS,
+        "steps_factor": 3,
+        "model": {"image_encoder": "keypoint"},
+    },
+    "perturb-all-target-3x-coord": {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": TASKS,
+        "steps_factor": 3,
+        "model": {"coord_channels": True},
     },
 }
 #: The configuration the project runs (magic run's quick preset on these four tasks).
@@ -178,6 +194,7 @@ def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
         batch_size=scale.batch_size,
         seed=seed,
         rotation_action=fields.get("rotation_action", "delta"),
+        model=ModelConfig(**fields.get("model", {})),
         progress=False,
         resume=True,
     )

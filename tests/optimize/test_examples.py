@@ -90,3 +90,32 @@ def test_onboard_manipulation_experiment_writes_its_results(tmp_path):
     again = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and "training" not in again.stdout  # resumed: nothing retrained
     assert again.stdout.strip().splitlines()[-1] == last
+
+
+def test_manipulation_arms_and_scales():
+    """The encoder arms train the default arm with another encoder R; medium is experiment D's."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("exp_manip", EXAMPLES / "exp_onboard_manip.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["exp_manip"] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    from optimize.experiments import SCALES
+
+    scale = module.SCALES["medium"]
+    assert (scale.episodes, scale.steps) == (1000, SCALES["medium"].multitask_steps)
+    base = module.arm_config(module.DEFAULT_ARM, scale, 0, Path("x"))
+    keypoint = module.arm_config("perturb-all-target-3x-keypoint", scale, 0, Path("x"))
+    coord = module.arm_config("perturb-all-target-3x-coord", scale, 0, Path("x"))
+    assert (base.model.image_encoder, keypoint.model.image_encoder) == ("small", "keypoint")
+    assert coord.model.coord_channels and not base.model.coord_channels
+    assert keypoint.steps == base.steps == 3 * scale.steps
+    assert (
+        module.data_folders.__defaults__ is None
+    )  # data are shared: chosen by perturb fields only
+    same = ("perturb_frames", "perturb_tasks", "perturb_labels")  # what chooses the data
+    for arm in ("perturb-all-target-3x-keypoint", "perturb-all-target-3x-coord"):
+        assert {k: module.ARMS[arm].get(k) for k in same} == {
+            k: module.ARMS[module.DEFAULT_ARM].get(k) for k in same
+        }
