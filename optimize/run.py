@@ -213,7 +213,8 @@ def search_stage(cfg: RunConfig, policy: Path, timer: StageTimer) -> Path:
 
     out, settings = cfg.out / "search", cfg.search
     best = out / "best.json"
-    if best.exists() and json.loads(best.read_text())["complete"] >= settings.budget:
+    done = json.loads(best.read_text()) if best.exists() else {}
+    if done.get("complete", 0) + (done.get("pruned") or 0) >= settings.budget:  # pruned: finished
         print(f"run: search: {settings.budget} designs already evaluated in {out}, skipping")
         return out
     t0 = time.perf_counter()

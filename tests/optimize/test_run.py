@@ -284,3 +284,15 @@ def test_run_sets_the_search_evaluator_and_pruner(tmp_path):
     # without them the search is the one of before: no pruner, one worker, 8 envs
     plain = search_config(PRESETS["quick"], tmp_path / "policy", tmp_path / "search")
     assert (plain.pruner, plain.eval.workers, plain.eval.envs_per_worker) == ("none", 1, 8)
+
+
+def test_finished_pruned_search_is_skipped(tmp_path, capsys):
+    """A search whose designs all ended, complete or pruned, is not searched again by a rerun."""
+    from optimize.run import StageTimer, search_stage
+
+    cfg = TINY.updated(out=tmp_path, search={"pruner": "halving", "budget": 3})
+    (tmp_path / "search").mkdir()
+    best = tmp_path / "search" / "best.json"
+    best.write_text(json.dumps({"complete": 1, "pruned": 2}))
+    assert search_stage(cfg, tmp_path / "no-policy", StageTimer({})) == tmp_path / "search"
+    assert "3 designs already evaluated" in capsys.readouterr().out
