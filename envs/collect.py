@@ -39,7 +39,7 @@ from morphgym.dataset import (
 )
 from morphgym.errors import EnvConfigError
 from morphgym.experts import make_expert
-from morphgym.experts.place import INSERT_TOL
+from morphgym.experts.place import INSERT_TOL, RELEASE_EARLY
 from morphgym.mjcf import TASKS, build_model, mjcf_sha1
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
@@ -90,6 +90,13 @@ class CollectConfig:
         Literal["fast", "slerp"],
         tyro.conf.arg(help="expert's turn: fast (at once) or slerp (spread along the approach)"),
     ] = "fast"
+    insert_tol: Annotated[
+        float | None,
+        tyro.conf.arg(
+            help="place: how near the insertion point the expert's hand comes before it releases "
+            f"[m] (default {INSERT_TOL}; {RELEASE_EARLY} lets go sooner)"
+        ),
+    ] = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))  # a str from Python callers, too
@@ -106,6 +113,11 @@ class CollectConfig:
                 bound = "in [0, 1]" if name == "kick_prob" else ">= 0"
                 raise EnvConfigError(f"{name} must be {bound}, got {value}")
         parse_morph(self.morph)  # fail early on a bad design
+        if self.insert_tol is not None and (self.task != "place" or not 0 < self.insert_tol <= 0.1):
+            raise EnvConfigError(
+                f"insert_tol={self.insert_tol} is the place expert's release distance in (0, 0.1] "
+                f"m; got it for task {self.task!r}"
+            )
 
     @property
     def attempt_limit(self) -> int:
@@ -114,15 +126,16 @@ class CollectConfig:
     def dataset_key(self) -> dict[str, Any]:
         """The settings that define the episodes; a rerun into the same folder must match.
 
-        The noise settings and a rotation schedule other than ``fast`` join only when set, so
-        that an older folder keeps its key."""
+        The noise settings, a rotation schedule other than ``fast`` and a place insert tolerance
+        other than ``INSERT_TOL`` join only when set, so that an older folder keeps its key."""
         key = {k: getattr(self, k) for k in ("task", "morph", "seed", "image_size", "unit_size")}
         key |= {k: getattr(self, k) for k in NOISE_FIELDS if getattr(self, k)}
         if self.rotation_schedule != "fast":
             key["rotation_schedule"] = self.rotation_schedule
         if self.task == "place":  # its success gained a hold on 2026-12-17: older folders differ
             key["hold_steps"] = PlaceTask.hold_steps
-            key["insert_tol"] = INSERT_TOL  # the expert releases sooner since then (session 10)
+            if self.insert_tol is not None and self.insert_tol != INSERT_TOL:
+                key["insert_tol"] = self.insert_tol
         return key
 
 
@@ -146,12 +159,12 @@ _ENVS: dict[tuple, tuple[gym.Env, Any]] = {}  # per worker process: env and expe
 
 
 def _env_and_expert(
-    task: str, morph: str, image_size: int, schedule: str = "fast"
+    task: str, morph: str, image_size: int, schedule: str = "fast", insert_tol: float | None = None
 ) -> tuple[gym.Env, Any]:
-    key = (task, morph, image_size, schedule)
+    key = (task, morph, image_size, schedule, insert_tol)
     if key not in _ENVS:
         env = gym.make(ENV_IDS[task], morph=parse_morph(morph), image_size=image_size)
-        _ENVS[key] = (env, make_expert(env, schedule))
+        _ENVS[key] = (env, make_expert(env, schedule, insert_tol))
     return _ENVS[key]
 
 
@@ -206,6 +219,7 @@ def run_unit(cfg_key: dict[str, Any], unit: int, out: str) -> dict[str, Any]:
         cfg_key["morph"],
         cfg_key["image_size"],
         cfg_key.get("rotation_schedule", "fast"),
+        cfg_key.get("insert_tol"),
     )
     first = cfg_key["seed"] + unit * cfg_key["unit_size"]
     kept, attempts, steps, t0 = [], [], 0, time.perf_counter()

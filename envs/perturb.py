@@ -125,17 +125,21 @@ class PerturbConfig:
 _WORKER: dict[str, Any] = {}
 
 
-def _env(task: str, image_size: int) -> tuple[Any, Any]:
+def _env(task: str, image_size: int, collected: dict[str, Any]) -> tuple[Any, Any]:
+    """The worker's env and the expert that collected the shard (``collected``: the shard's
+    collection key, whose rotation schedule and place insert tolerance the labels follow)."""
     import gymnasium as gym
 
     from morphgym.experts import make_expert
     from morphgym.registration import ENV_IDS
 
-    if _WORKER.get("key") != (task, image_size):
+    schedule, tol = collected.get("rotation_schedule", "fast"), collected.get("insert_tol")
+    if _WORKER.get("key") != (task, image_size, schedule, tol):
         if "env" in _WORKER:
             _WORKER["env"].close()
         env = gym.make(ENV_IDS[task], morph=None, image_size=image_size)
-        _WORKER.update(key=(task, image_size), env=env, expert=make_expert(env))
+        expert = make_expert(env, schedule, tol)
+        _WORKER.update(key=(task, image_size, schedule, tol), env=env, expert=expert)
     return _WORKER["env"], _WORKER["expert"]
 
 
@@ -244,7 +248,7 @@ def perturb_shard(cfg_key: dict[str, Any], source: str, out: str) -> dict[str, A
     attrs = read_shard_attrs(Path(source))
     image_size = int(attrs["image_size"])
     task = _task_of(str(attrs["env_id"]))
-    env, expert = _env(task, image_size)
+    env, expert = _env(task, image_size, dict(attrs.get("config") or {}))
     episodes = []
     with h5py.File(source, "r") as f:
         names = sorted(f["data"], key=lambda name: int(name.split("_")[1]))

@@ -152,6 +152,13 @@ class Args:
     )
     workers: Annotated[int, tyro.conf.arg(help="collection and evaluation processes")] = 2
     name: Annotated[str, tyro.conf.arg(help="file stem of the results")] = NAME
+    insert_tol: Annotated[
+        float | None,
+        tyro.conf.arg(
+            help="place expert's release distance [m] of the run's place data (default the "
+            "expert's 0.012; 0.03 made the session-10 rows: use another --runs)"
+        ),
+    ] = None
 
     def __post_init__(self) -> None:
         unknown = [a for a in self.arms if a not in ARMS]
@@ -159,7 +166,9 @@ class Args:
             raise ValueError(f"exp_onboard_manip: unknown arms {unknown}; valid: {list(ARMS)}")
 
 
-def data_folders(arm: str, root: Path, scale: Scale, workers: int) -> tuple[list[Path], float]:
+def data_folders(
+    arm: str, root: Path, scale: Scale, workers: int, insert_tol: float | None = None
+) -> tuple[list[Path], float]:
     """The four tasks' demonstrations (plus the arm's perturbed frames), collected or
     resumed in ``root/data``; and their wall [s] as the stages recorded it."""
     cfg = RunConfig(
@@ -172,6 +181,7 @@ def data_folders(arm: str, root: Path, scale: Scale, workers: int) -> tuple[list
             perturb_frames=ARMS[arm].get("perturb_frames", 0),
             perturb_tasks=ARMS[arm].get("perturb_tasks", ("reach",)),
             perturb_labels=ARMS[arm].get("perturb_labels", "nearest"),
+            insert_tol=insert_tol,
         ),
     )
     log: dict[str, Any] = {}
@@ -231,7 +241,7 @@ def main(args: Args) -> dict[str, Any]:
     t0 = time.perf_counter()
     rows = []
     for arm in args.arms:
-        folders, collect_s = data_folders(arm, root, scale, args.workers)
+        folders, collect_s = data_folders(arm, root, scale, args.workers, args.insert_tol)
         for seed in args.seeds:
             cfg = arm_config(arm, scale, seed, root / f"{arm}-s{seed}")
             # images held in memory: at these sizes reading them from HDF5 halves the speed

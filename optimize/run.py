@@ -97,6 +97,7 @@ def collect_stage(cfg: RunConfig, timer: StageTimer) -> list[Path]:
                 out=folder,
                 seed=cfg.seed,
                 image_size=settings.image_size,
+                insert_tol=settings.insert_tol if task == "place" else None,
                 video=1,
             )
         )

@@ -53,6 +53,14 @@ class CollectSettings:
             "that phase's waypoint (next; morphgym.perturb)"
         ),
     ] = "nearest"
+    insert_tol: Annotated[
+        float | None,
+        flag(
+            "place expert: how near the insertion point the hand comes before it releases [m]; "
+            "default morphgym.experts.place.INSERT_TOL (0.03 lets go sooner: π_P places, π_R "
+            "measured lower)"
+        ),
+    ] = None
     image_size: Annotated[
         int, flag("onboard image side [px] of the data and the search (paper: 150)", "image_size")
     ] = 64

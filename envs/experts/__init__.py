@@ -26,13 +26,17 @@ from morphgym.experts.base import (
 )
 
 
-def make_expert(env: gym.Env, rotation_schedule: RotationSchedule = "fast") -> Expert:
+def make_expert(
+    env: gym.Env, rotation_schedule: RotationSchedule = "fast", insert_tol: float | None = None
+) -> Expert:
     """The scripted expert for ``env``'s task (any wrapper of a ``MorphEnv``).
 
     Args:
         env: the env.
         rotation_schedule: ``fast`` turns the gripper at up to ``Expert.rotation_speed`` per step
             from the first step; ``slerp`` spreads the turn along the approach.
+        insert_tol: place only: how near the insertion point the hand comes before it releases
+            [m]; None: ``morphgym.experts.place.INSERT_TOL``.
     """
     from morphgym.task_table import EXPERTS
 
@@ -41,7 +45,15 @@ def make_expert(env: gym.Env, rotation_schedule: RotationSchedule = "fast") -> E
         raise EnvConfigError(
             f"no expert for {env!r}: expected a morphgym env, task one of {list(EXPERTS)}"
         )
-    return EXPERTS[task](env, rotation_schedule)
+    expert = EXPERTS[task](env, rotation_schedule)
+    if insert_tol is not None:
+        if task != "place" or not (0 < insert_tol <= 0.1):
+            raise EnvConfigError(
+                f"insert_tol={insert_tol} is the place expert's release distance in (0, 0.1] m; "
+                f"got it for task {task!r}"
+            )
+        expert.insert_tol = float(insert_tol)
+    return expert
 
 
 __all__ = [

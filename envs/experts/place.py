@@ -10,14 +10,15 @@ from morphgym.spatial import place_quat
 
 INSERT_HEIGHT = C.TABLE_HEIGHT + C.CABINET_WALL + C.OBJECT_HALF + 0.02  # grasp point inside [m]
 PRE_INSERT = 0.12  # stand-off in front of the opening [m]
-#: How near the insertion point the hand must come before the release [m]. With a loaded arm the
-#: hand lags its command by 1-3 cm there, and with 1.2 cm (before 2026-12-17, session 10) the
-#: expert crept for many steps, fingers closed, before it let go: ~940 such frames in 161
-#: demonstrations, which a one-frame policy imitates by creeping forever. Within 3 cm of a point
-#: 2 cm above the floor of a 24 cm cabinet the released cube lands inside all the same (32/32 human,
-#: 22/32 random designs, as with 1.2 cm; docs/results.md, "Perturbed frames on the manipulation
-#: tasks").
-INSERT_TOL = 0.03
+#: How near the insertion point the hand must come before the release [m] (the default). With a
+#: loaded arm the hand lags its command by 1-3 cm there, and the expert creeps for many steps,
+#: fingers closed, before it lets go: ~940 such frames in 161 demonstrations, which a one-frame
+#: policy imitates (π_P never lets go). ``RELEASE_EARLY`` (3 cm; the cube lands inside all the same,
+#: 32/32 human, 22/32 random designs) fixes π_P's place but cost π_R on three training seeds
+#: (docs/results.md, "Perturbed frames on the manipulation tasks"), so it is an option
+#: (``magic collect --insert-tol 0.03``), not the default.
+INSERT_TOL = 0.012
+RELEASE_EARLY = 0.03
 
 
 def cabinet_front(index: int) -> float:
@@ -29,6 +30,7 @@ class PlaceExpert(Expert):
     """Waypoints through the middle of the opening; dropping the cube on the way is ``grasp_slip``."""
 
     rotation_speed = 0.08  # turning the held cube gently keeps it in the fingers [rad/step]
+    insert_tol = INSERT_TOL  # make_expert(env, insert_tol=...) sets another
 
     def make_plan(self) -> list[Waypoint]:
         env = self.env
@@ -43,7 +45,9 @@ class PlaceExpert(Expert):
             Waypoint(
                 front, q, 0.0, speed=0.03, tol=0.015, angle_tol=0.08, timeout=110, name="carry"
             ),
-            Waypoint(inside, q, 0.0, speed=0.02, tol=INSERT_TOL, angle_tol=0.08, name="insert"),
+            Waypoint(
+                inside, q, 0.0, speed=0.02, tol=self.insert_tol, angle_tol=0.08, name="insert"
+            ),
             Waypoint(inside, q, 1.0, tol=0.05, angle_tol=0.3, hold=6, timeout=20, name="release"),
             Waypoint(front, q, 1.0, speed=0.02, tol=0.02, hold=STAY, name="retract"),
         ]

@@ -228,3 +228,30 @@ def test_dart_records_clean_labels_and_the_noisy_actions_it_executed(tmp_path):
         collect(place)
     with pytest.raises(Exception, match="kick_prob"):
         small(tmp_path / "bad", kick_prob=1.5)
+
+
+def test_place_insert_tolerance_is_an_option_of_the_folder(tmp_path):
+    """``insert_tol`` joins place's key only when it is not the expert's default, so folders of
+    before keep theirs; the expert it builds releases at that distance; other tasks refuse it."""
+    from morphgym.collect import _env_and_expert
+    from morphgym.experts.place import INSERT_TOL, RELEASE_EARLY
+
+    default = small(tmp_path / "a", task="place")
+    assert "insert_tol" not in default.dataset_key()
+    assert small(tmp_path / "b", task="place", insert_tol=INSERT_TOL).dataset_key() == (
+        default.dataset_key()
+    )
+    early = small(tmp_path / "c", task="place", insert_tol=RELEASE_EARLY)
+    assert early.dataset_key()["insert_tol"] == RELEASE_EARLY == 0.03
+    _, expert = _env_and_expert("place", "human", SIZE, "fast", RELEASE_EARLY)
+    expert.env.reset(seed=0)
+    expert.reset()
+    (insert,) = [w for w in expert.plan if w.name == "insert"]
+    assert insert.tol == RELEASE_EARLY and INSERT_TOL == 0.012
+    # a folder of the early release is refused by a default collection into it
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c" / "collect.json").write_text(json.dumps(early.dataset_key()))
+    with pytest.raises(Exception, match="holds a dataset collected with"):
+        collect(small(tmp_path / "c", task="place"))
+    with pytest.raises(Exception, match=r"insert_tol=0\.03 is the place expert"):
+        small(tmp_path / "d", insert_tol=0.03)

@@ -163,3 +163,23 @@ def test_next_labels_release_the_cube_at_the_insertion_point(tmp_path):
     del stored["config"]["labels"]
     meta.write_text(json.dumps(stored))
     assert perturb(PerturbConfig(data=data, out=near, frames=48, joints=0.05))["frames"] == 96
+
+
+def test_perturbed_labels_come_from_the_folders_expert(tmp_path):
+    """A place folder collected with another insert tolerance is labelled by an expert with that
+    tolerance (the shard's collection key), not by the default one."""
+    from morphgym import perturb as P
+    from morphgym.experts.place import RELEASE_EARLY
+
+    data = tmp_path / "place"
+    collect(
+        CollectConfig(
+            task="place", episodes=1, morph="human", out=data, image_size=SIZE,
+            insert_tol=RELEASE_EARLY, unit_size=2,
+        )
+    )  # fmt: skip
+    perturb(PerturbConfig(data=data, out=tmp_path / "p", frames=4, joints=0.05))
+    expert = P._WORKER["expert"]  # the in-process worker's (workers=1)
+    (insert,) = [w for w in expert.plan if w.name == "insert"]
+    assert expert.insert_tol == insert.tol == RELEASE_EARLY
+    assert P._WORKER["key"] == ("place", SIZE, "fast", RELEASE_EARLY)
