@@ -11,7 +11,8 @@ Then each search's top 3 complete designs (by search value) are re-evaluated on 
 episodes that neither search saw (episode indices ``episodes … episodes + held_out - 1``, so seeds
 ``1e6 + seed + episodes …``), the same for every design. Printed: the env steps each search spent
 and their ratio (target ≤ 1/4), and whether the pruned search's best design (best held-out rate of
-its top 3) lies within the 95 % Wilson interval of the flat search's best. With several tasks
+its top 3) lies within the 95 % Wilson interval of the flat search's best, or above it (the target:
+not worse beyond the noise, :func:`judge`). With several tasks
 (``--task manipulation``), rates and intervals pool the episodes of all tasks.
 
 The surrogate is the scripted expert by default (``--objective expert``, no training needed);
@@ -54,6 +55,27 @@ FULL = {
 QUICK = {"budget": 6, "episodes": 8, "held_out": 16, "min_resource": 2, "reduction_factor": 2}
 TOP = 3
 TARGET_STEPS_RATIO = 0.25
+
+
+def judge(flat_best: dict | None, pruned_best: dict | None, ratio: float) -> dict[str, Any]:
+    """Issue 14's verdict from each search's best (its ``held_out`` rate and interval).
+
+    The pruned search must find a design as good as the flat one's: its best's held-out rate lies
+    within the flat best's 95 % interval, or above it (a better design is no loss; the issue's
+    "within" read as "not worse beyond the noise"). Both readings are kept.
+    """
+    within = not_worse = None
+    if flat_best and pruned_best:
+        lo, hi = flat_best["held_out"]["interval"]
+        rate = pruned_best["held_out"]["rate"]
+        within, not_worse = bool(lo <= rate <= hi), bool(rate >= lo)
+    return {
+        "env_steps_ratio": ratio,
+        "pruned_best_within_flat_interval": within,
+        "pruned_best_not_below_flat_interval": not_worse,
+        "same_best_design": None if within is None else flat_best["morph"] == pruned_best["morph"],  # type: ignore[index]
+        "target_met": bool(not_worse) and ratio <= TARGET_STEPS_RATIO,
+    }
 
 
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
@@ -166,18 +188,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             }
     flat, pruned = searches["flat"], searches["pruned"]
     ratio = pruned["env_steps"] / flat["env_steps"] if flat["env_steps"] else float("nan")
-    within = None
-    if flat["best"] and pruned["best"]:
-        lo, hi = flat["best"]["held_out"]["interval"]
-        within = bool(lo <= pruned["best"]["held_out"]["rate"] <= hi)
-    verdict = {
-        "env_steps_ratio": ratio,
-        "pruned_best_within_flat_interval": within,
-        "same_best_design": None
-        if within is None
-        else flat["best"]["morph"] == pruned["best"]["morph"],
-        "target_met": bool(within) and ratio <= TARGET_STEPS_RATIO,
-    }
+    verdict = judge(flat["best"], pruned["best"], ratio)
     report(args, searches, verdict)
     out = {
         "config": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
@@ -227,7 +238,8 @@ def report(args: argparse.Namespace, searches: dict[str, Any], verdict: dict[str
     print(
         f"\nenv steps pruned / flat: {verdict['env_steps_ratio']:.3f} "
         f"(target <= {TARGET_STEPS_RATIO}); pruned best within the flat best's interval: "
-        f"{verdict['pruned_best_within_flat_interval']}; same design: "
+        f"{verdict['pruned_best_within_flat_interval']}, not below it: "
+        f"{verdict['pruned_best_not_below_flat_interval']}; same design: "
         f"{verdict['same_best_design']}; target met: {verdict['target_met']}"
     )
 

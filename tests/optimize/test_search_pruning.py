@@ -302,3 +302,27 @@ def test_report_shows_what_each_trial_spent(tmp_path):
         assert f"| {t.number} | {state} | {t.value:.3f} | {episodes} |" in text
     numbers = json.loads((tmp_path / "r" / "report.json").read_text())
     assert numbers["env_steps"] == steps and len(numbers["trials"]) == 16
+
+
+def test_bench_verdict_counts_a_better_pruned_design_as_no_loss():
+    """bench_search's judge: the pruned best may lie within the flat best's interval or above it,
+    not below; and the steps ratio must be at most 1/4."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[2] / "bench" / "bench_search.py"
+    spec = importlib.util.spec_from_file_location("bench_search", path)
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+
+    def best(rate: float, interval: tuple[float, float], morph: dict | None = None) -> dict:
+        return {"held_out": {"rate": rate, "interval": interval}, "morph": morph or {"a": rate}}
+
+    flat = best(0.822, (0.786, 0.853))
+    above = bench.judge(flat, best(0.866, (0.833, 0.893)), 0.182)
+    assert above["pruned_best_within_flat_interval"] is False and above["target_met"]
+    assert bench.judge(flat, best(0.80, (0.76, 0.83)), 0.2)["target_met"]
+    assert not bench.judge(flat, best(0.812, (0.775, 0.844)), 0.294)["target_met"]  # steps
+    below = bench.judge(flat, best(0.75, (0.71, 0.79)), 0.1)
+    assert not below["target_met"] and not below["pruned_best_not_below_flat_interval"]
+    assert bench.judge(flat, dict(flat), 0.2)["same_best_design"]
