@@ -9,8 +9,9 @@ Row 0 (``paper``) is the paper's PRISM. The other arms carry the levers that mad
 (docs/results.md, "The rotation as a target orientation"): the target rotation, the perturbed
 frames (``perturb-32-*``: reach only; ``perturb-all-*``: every task, the manipulation tasks' before
 contact, morphgym.perturb) and more optimiser steps. ``--seeds 0 1`` adds training seeds.
-``DEFAULT_ARM`` (``perturb-all-target-3x``) got π_R 0.16 and 0.29 pooled over pick, place and close
-on training seeds 0 and 1 (docs/results.md, "Perturbed frames on the manipulation tasks").
+``DEFAULT_ARM`` (``perturb-all-target-3x``) got π_R 0.16, 0.29 and 0.16 pooled over pick, place and
+close on training seeds 0, 1 and 2 (docs/results.md, "Perturbed frames on the manipulation tasks").
+``--insert-tol 0.03`` collects place with the expert's early release (π_P places; π_R lower).
 
 Time here (2 cores, measured 2026-12-17): ``small`` collects 4 × 300 demonstrations in ~8.5 min
 (once; the perturbed frames ~0.5 min a task more), trains 6000 steps in ~7 min an arm (``*-3x``:
