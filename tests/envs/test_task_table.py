@@ -112,3 +112,19 @@ def test_env_id_makes_that_task(task):
         np.testing.assert_array_equal(obs["task"], expected)
     finally:
         env.close()
+
+
+def test_schema_is_the_documented_one():
+    """docs/dataset.md's table of ``obs/privileged/*`` (order and widths) and its format version
+    are morphgym.schema's: the page, the writer and (by the pin above) prism's reader agree."""
+    import re
+    from pathlib import Path
+
+    from morphgym import schema
+
+    page = (Path(__file__).resolve().parents[2] / "docs" / "dataset.md").read_text()
+    rows = re.findall(r"^\| `obs/privileged/(\w+)` \| \(T, (\d+)\) \|", page, flags=re.M)
+    assert {k: int(w) for k, w in rows} == schema.PRIVILEGED_SIZES
+    assert [k for k, _ in rows] == list(schema.PRIVILEGED_KEYS)
+    assert f"| `format_version` | int | `{schema.FORMAT_VERSION}`" in page
+    assert f"`{schema.FORMAT}`" in page

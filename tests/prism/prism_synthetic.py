@@ -14,17 +14,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-# Written from docs/dataset.md, not imported from prism.schema: the reader is tested against the page.
-TASKS = ("reach", "pick", "place", "close")
-PRIVILEGED_WIDTHS = {
-    "joints": 8,
-    "ee": 9,
-    "ee_goal": 7,
-    "object": 7,
-    "contact": 2,
-    "cabinet": 2,
-    "ee_cmd": 7,
-}
+from prism.schema import PRIVILEGED_SIZES, TASKS
+
+# The schema's own table and task order (prism.schema); tests/envs/test_task_table.py holds it equal
+# to morphgym's and to the table of docs/dataset.md.
+PRIVILEGED_WIDTHS = PRIVILEGED_SIZES
 MORPH_LOW = np.array([-0.3, 0.0, -0.05, -0.05, -0.2, 0.0, -0.05])
 MORPH_HIGH = np.array([0.3, 0.3, 0.4, 0.3, 0.3, 0.2, 0.2])
 
