@@ -111,8 +111,6 @@ def test_manipulation_arms_and_scales():
     assert (base.model.image_encoder, keypoint.model.image_encoder) == ("small", "keypoint")
     assert coord.model.coord_channels and not base.model.coord_channels
     assert keypoint.steps == base.steps == 3 * scale.steps
-    assert (
-    )  # data are shared: chosen by perturb fields only
     same = ("perturb_frames", "perturb_tasks", "perturb_labels")  # what chooses the data
     for arm in ("perturb-all-target-3x-keypoint", "perturb-all-target-3x-coord"):
         assert {k: module.ARMS[arm].get(k) for k in same} == {
