@@ -39,7 +39,7 @@ from morphgym.dataset import (
 )
 from morphgym.errors import EnvConfigError
 from morphgym.experts import make_expert
-from morphgym.experts.place import INSERT_TOL, RELEASE_EARLY
+from morphgym.experts.place import INSERT_TOL, RELEASE_EARLY, check_insert_tol
 from morphgym.mjcf import TASKS, build_model, mjcf_sha1
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
@@ -113,11 +113,8 @@ class CollectConfig:
                 bound = "in [0, 1]" if name == "kick_prob" else ">= 0"
                 raise EnvConfigError(f"{name} must be {bound}, got {value}")
         parse_morph(self.morph)  # fail early on a bad design
-        if self.insert_tol is not None and (self.task != "place" or not 0 < self.insert_tol <= 0.1):
-            raise EnvConfigError(
-                f"insert_tol={self.insert_tol} is the place expert's release distance in (0, 0.1] "
-                f"m; got it for task {self.task!r}"
-            )
+        if self.insert_tol is not None:
+            check_insert_tol(self.insert_tol, self.task)
 
     @property
     def attempt_limit(self) -> int:

@@ -47,12 +47,9 @@ def make_expert(
         )
     expert = EXPERTS[task](env, rotation_schedule)
     if insert_tol is not None:
-        if task != "place" or not (0 < insert_tol <= 0.1):
-            raise EnvConfigError(
-                f"insert_tol={insert_tol} is the place expert's release distance in (0, 0.1] m; "
-                f"got it for task {task!r}"
-            )
-        expert.insert_tol = float(insert_tol)
+        from morphgym.experts.place import check_insert_tol
+
+        expert.insert_tol = check_insert_tol(insert_tol, task)
     return expert
 
 

@@ -21,6 +21,19 @@ INSERT_TOL = 0.012
 RELEASE_EARLY = 0.03
 
 
+def check_insert_tol(insert_tol: float, task: str) -> float:
+    """``insert_tol`` as the place expert's release distance [m], in (0, 0.1]; else an error that
+    names it (also when given for another task)."""
+    from morphgym.errors import EnvConfigError
+
+    if task != "place" or not 0 < insert_tol <= 0.1:
+        raise EnvConfigError(
+            f"insert_tol={insert_tol} is the place expert's release distance in (0, 0.1] m; "
+            f"got it for task {task!r}"
+        )
+    return float(insert_tol)
+
+
 def cabinet_front(index: int) -> float:
     """x of the cabinet's open front [m]."""
     return C.CABINET_CENTERS_XY[index][0] - C.CABINET_SIZE[0] / 2
