@@ -17,8 +17,9 @@ Time here (2 cores, measured 2026-12-17): ``small`` collects 4 × 300 demonstrat
 (once; the perturbed frames ~0.5 min a task more), trains 6000 steps in ~7 min an arm (``*-3x``:
 ~30 min) and evaluates 4 tasks × 2 branches × 64 episodes in ~5 min an arm: ≈ 60 min for the
 default two arms. ``tiny`` (the tests) takes about three minutes. ``medium`` (experiment D's at
-that scale: 1000 demonstrations a task, 12 000 steps, 128 episodes a task) is estimated from
-those at ~30 min collecting and ~60 min training the default arm; it has not been run.
+that scale: 1000 demonstrations a task, 12 000 steps, 128 episodes a task; measured 2026-12-17)
+collects in ~18 min with the perturbed frames, trains the default arm (36 000 steps) in ~60 min
+and evaluates it in ~4 min; its dataset takes 12 GB of memory.
 
     python examples/exp_onboard_manip.py --scale small
     python examples/exp_onboard_manip.py --scale small --arms paper target-rot target-3x --seeds 0 1
@@ -139,7 +140,7 @@ class Args:
         Literal["tiny", "small", "medium"],
         tyro.conf.arg(
             help="tiny (the tests, ~3 min), small (experiment D's, ~60 min) or medium "
-            "(1000 demonstrations a task, 128 episodes; ~100 min an arm estimated, not yet run)"
+            "(1000 demonstrations a task, 128 episodes; ~80 min for the default arm, 12 GB)"
         ),
     ] = "small"
     arms: Annotated[tuple[str, ...], tyro.conf.arg(help=f"arms to run, of {list(ARMS)}")] = (
