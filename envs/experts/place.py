@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from morphgym import constants as C
+from morphgym.errors import EnvConfigError
 from morphgym.experts.base import STAY, Expert, Waypoint
 from morphgym.spatial import place_quat
 
@@ -24,8 +25,6 @@ RELEASE_EARLY = 0.03
 def check_insert_tol(insert_tol: float, task: str) -> float:
     """``insert_tol`` as the place expert's release distance [m], in (0, 0.1]; else an error that
     names it (also when given for another task)."""
-    from morphgym.errors import EnvConfigError
-
     if task != "place" or not 0 < insert_tol <= 0.1:
         raise EnvConfigError(
             f"insert_tol={insert_tol} is the place expert's release distance in (0, 0.1] m; "
