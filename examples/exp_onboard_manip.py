@@ -127,6 +127,15 @@ ARMS: dict[str, dict[str, Any]] = {
         "steps_factor": 3,
         "model": {"coord_channels": True},
     },
+    # the default arm with the task in the convolutions (FiLM): against the task interference of
+    # one small CNN serving four tasks (docs/results.md, "More demonstrations ... session 12")
+    "perturb-all-target-3x-film": {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": TASKS,
+        "steps_factor": 3,
+        "model": {"task_film": True},
+    },
 }
 #: The configuration the project runs (magic run's quick preset on these four tasks).
 DEFAULT_ARM = "perturb-all-target-3x"

@@ -50,6 +50,11 @@ class ModelConfig:
     coord_channels: bool = False
     """CoordConv: give encoder R's first convolution two more input channels, the pixel's x and y
     (Liu et al. 2018), so that it can say *where* the hand is. Beyond the paper."""
+    task_film: bool = False
+    """FiLM (Perez et al. 2018): the task one-hot scales and shifts the channels of every
+    convolution of encoder R (zero at initialisation), so that one CNN can look for different
+    things in pick, place and close instead of only appending the task after the convolutions.
+    Beyond the paper."""
     onboard_goal: bool = True
     """Encoder R reads the goal pose numbers (the paper's footnote: for reach o_t holds E^goal).
     False leaves the goal to the image (reach draws a marker at it): a unique goal vector per

@@ -114,15 +114,24 @@ class ImageEncoder(nn.Module):
     """Encoder R: CNN over the onboard image, joined with the goal pose and the task one-hot.
 
     The goal is the paper's footnote (for reach the onboard observation holds the goal); the task
-    one-hot lets one network serve every task.
+    one-hot lets one network serve every task. With `film` the task also scales and shifts the
+    channels of every convolution (FiLM, Perez et al. 2018) before its ReLU: γ, β = Linear(task),
+    applied as `x · (1 + γ) + β`, zero at initialisation, so training starts from the plain CNN and
+    each task can pick its own features out of the shared ones.
     """
 
     def __init__(
-        self, cnn: ImageEncoderName, hidden: int, embed: int, coords: bool = False
+        self,
+        cnn: ImageEncoderName,
+        hidden: int,
+        embed: int,
+        coords: bool = False,
+        film: bool = False,
     ) -> None:
         super().__init__()
         if cnn == "keypoint":
-            convs, channels = _conv_stack(_KEYPOINT_LAYERS, norm=False, coords=coords)
+            layers, norm = _KEYPOINT_LAYERS, False
+            convs, channels = _conv_stack(layers, norm, coords=coords)
             convs += [nn.Conv2d(channels, _KEYPOINTS, 1), SpatialSoftArgmax()]
             width = 2 * _KEYPOINTS
         else:
@@ -131,12 +140,36 @@ class ImageEncoder(nn.Module):
             convs += [nn.AdaptiveAvgPool2d(_POOLED), nn.Flatten()]
             width = channels * _POOLED**2
         self.cnn = nn.Sequential(*convs)
+        # one (γ, β) map per ReLU of the stack, i.e. per convolution of `layers`
+        self.film = (
+            nn.ModuleList(nn.Linear(TASK_DIM, 2 * out) for out, _, _ in layers) if film else None
+        )
+        if self.film is not None:
+            for linear in self.film:
+                nn.init.zeros_(linear.weight)
+                nn.init.zeros_(linear.bias)
         self.image_fc = nn.Sequential(nn.Linear(width, hidden), nn.ReLU())
         self.fuse = mlp([hidden + GOAL_DIM + TASK_DIM, hidden, embed])
 
     def forward(self, image: torch.Tensor, goal: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
         """`image` (B, 3, H, W) in [0, 1], `goal` (B, 7) standardised, `task` (B, 4) → (B, D)."""
-        return self.embed(self.cnn(image - 0.5), goal, task)
+        return self.embed(self.features(image - 0.5, task), goal, task)
+
+    def features(
+        self, x: torch.Tensor, task: torch.Tensor, cnn: nn.Sequential | None = None
+    ) -> torch.Tensor:
+        """The CNN's output for its input `x` (`self.cnn`'s, or that of `cnn`, a `pixel_cnn` copy),
+        with the task's FiLM before each ReLU when the encoder has it."""
+        cnn = self.cnn if cnn is None else cnn
+        if self.film is None:
+            return cnn(x)
+        films = iter(self.film)
+        for layer in cnn:
+            if isinstance(layer, nn.ReLU):
+                gamma, beta = next(films)(task.float()).to(x.dtype)[..., None, None].chunk(2, dim=1)
+                x = x * (1.0 + gamma) + beta
+            x = layer(x)
+        return x
 
     def embed(self, features: torch.Tensor, goal: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
         """z_R (B, D) from the CNN's output `features` (any float dtype; the rest runs in float32)."""
@@ -181,7 +214,9 @@ class MagicModel(nn.Module):
         self.cfg = cfg
         self.normalizer = Normalizer(stats)
         h = cfg.hidden_dim
-        self.onboard_encoder = ImageEncoder(cfg.image_encoder, h, cfg.embed_dim, cfg.coord_channels)
+        self.onboard_encoder = ImageEncoder(
+            cfg.image_encoder, h, cfg.embed_dim, cfg.coord_channels, cfg.task_film
+        )
         self.privileged_encoder = mlp([PRIVILEGED_DIM + TASK_DIM, h, h, cfg.embed_dim])
         self.morph_encoder = mlp([MORPH_DIM, h, cfg.morph_dim])
         self.head = mlp([cfg.embed_dim + cfg.morph_dim, h, h, ACTION_DIM])

@@ -171,7 +171,8 @@ class Policy:
             else:  # the uint8 pixels go straight to the CNN (`ImageEncoder.pixel_cnn`)
                 assert pixels is not None
                 x = pixels.to(model.device).permute(0, 3, 1, 2).to(self._dtype).sub_(127.5)
-                z = model.onboard_encoder.embed(cnn(x), model.onboard_goal(inputs), inputs["task"])
+                encoder, task = model.onboard_encoder, inputs["task"]
+                z = encoder.embed(encoder.features(x, task, cnn), model.onboard_goal(inputs), task)
             action = model.to_env_action(model.policy(z, model.encode_morph(inputs)))
         out = action.cpu().numpy().astype(np.float32)
         return out[0] if single else out

@@ -110,9 +110,15 @@ def test_manipulation_arms_and_scales():
     coord = module.arm_config("perturb-all-target-3x-coord", scale, 0, Path("x"))
     assert (base.model.image_encoder, keypoint.model.image_encoder) == ("small", "keypoint")
     assert coord.model.coord_channels and not base.model.coord_channels
+    film = module.arm_config("perturb-all-target-3x-film", scale, 0, Path("x"))
+    assert film.model.task_film and not base.model.task_film and film.steps == base.steps
     assert keypoint.steps == base.steps == 3 * scale.steps
     same = ("perturb_frames", "perturb_tasks", "perturb_labels")  # what chooses the data
-    for arm in ("perturb-all-target-3x-keypoint", "perturb-all-target-3x-coord"):
+    for arm in (
+        "perturb-all-target-3x-keypoint",
+        "perturb-all-target-3x-coord",
+        "perturb-all-target-3x-film",
+    ):
         assert {k: module.ARMS[arm].get(k) for k in same} == {
             k: module.ARMS[module.DEFAULT_ARM].get(k) for k in same
         }

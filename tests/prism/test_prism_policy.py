@@ -208,3 +208,36 @@ def test_keypoint_encoder_finds_where_a_feature_is(dataset_dir: Path) -> None:
     model = MagicModel(ModelConfig(image_encoder="keypoint"), dataset.statistics())
     inputs = model.prepare({k: torch.as_tensor(v) for k, v in dataset[[0, 1]].items()})
     torch.testing.assert_close(model.encode_onboard(inputs).norm(dim=-1), torch.ones(2))
+
+
+@pytest.mark.parametrize("encoder", ["small", "keypoint"])
+def test_task_film_starts_as_the_plain_cnn_and_learns_per_task(
+    dataset_dir: Path, encoder: str
+) -> None:
+    """`model.task_film`: at initialisation (γ = β = 0) encoder R computes what the same weights
+    without FiLM compute; once its maps are non-zero the CNN's features differ between tasks for
+    the same image, and `act` (pixel CNN, bfloat16 too) still computes what training computes."""
+    stats = PrismDataset(dataset_dir).statistics()
+    torch.manual_seed(4)
+    plain = MagicModel(ModelConfig(image_encoder=encoder, hidden_dim=32), stats).eval()
+    cfg = ModelConfig(image_encoder=encoder, hidden_dim=32, task_film=True)
+    film = MagicModel(cfg, stats).eval()
+    missing, unexpected = film.load_state_dict(plain.state_dict(), strict=False)
+    assert not unexpected and missing and all(".film." in key for key in missing)
+    obs = random_observation(batch=4, seed=6)
+    obs["task"] = np.eye(4, dtype=np.float32)  # one episode of each task
+    np.testing.assert_array_equal(_training_path(film, obs), _training_path(plain, obs))
+
+    with torch.no_grad():
+        for weight in film.onboard_encoder.film.parameters():  # type: ignore[union-attr]
+            weight.copy_(0.5 * torch.randn_like(weight))
+    encoder_r = film.onboard_encoder
+    image = torch.rand(1, 3, 32, 32).expand(4, 3, 32, 32)
+    features = encoder_r.features(image - 0.5, torch.eye(4))
+    assert all((features[i] - features[0]).abs().max() > 1e-3 for i in (1, 2, 3))
+    assert not np.array_equal(_training_path(film, obs), _training_path(plain, obs))
+    np.testing.assert_allclose(
+        Policy(film, PRISMConfig()).act(obs), _training_path(film, obs), atol=2e-5, rtol=0
+    )
+    fast = Policy(film, PRISMConfig(), precision="bfloat16").act(obs)
+    np.testing.assert_allclose(fast, _training_path(film, obs), atol=0.05, rtol=0)
