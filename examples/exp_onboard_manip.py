@@ -47,7 +47,7 @@ from optimize import experiments as X
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, wilson_interval
 from optimize.run import StageTimer, collect_stage, perturb_stage_name, perturbed_tasks
 from optimize.run_config import CollectSettings, RunConfig
-from prism import ModelConfig, PRISMConfig, PrismDataset
+from prism import AugmentConfig, ModelConfig, PRISMConfig, PrismDataset
 
 NAME = "onboard_manip"
 MANIPULATION = TASKS[1:]
@@ -136,6 +136,15 @@ ARMS: dict[str, dict[str, Any]] = {
         "steps_factor": 3,
         "model": {"task_film": True},
     },
+    # the default arm with DrQ's random shift of every training image (±4 px at 64²): against
+    # encoder R's over-fitting to the demonstrations' images
+    "perturb-all-target-3x-shift": {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": TASKS,
+        "steps_factor": 3,
+        "augment": {"shift": 4},
+    },
 }
 #: The configuration the project runs (magic run's quick preset on these four tasks).
 DEFAULT_ARM = "perturb-all-target-3x"
@@ -216,6 +225,7 @@ def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
         seed=seed,
         rotation_action=fields.get("rotation_action", "delta"),
         model=ModelConfig(**fields.get("model", {})),
+        augment=AugmentConfig(**fields.get("augment", {})),
         progress=False,
         resume=True,
     )

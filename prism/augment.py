@@ -3,6 +3,8 @@
 As in the paper (there with imgaug): each image is augmented with probability `prob`; an augmented
 image gets either Cutout (one large square patch, filled with gray) or CoarseDropout (cells of a
 coarse grid dropped to black: smaller but more frequent patches), each with probability 1/2.
+Beyond the paper, `shift` > 0 first moves every image by a random whole number of pixels (DrQ's
+random shift, Kostrikov et al. 2020; robomimic's and Diffusion Policy's random crop do the same).
 """
 
 from __future__ import annotations
@@ -50,6 +52,27 @@ def occlusion_masks(
     return cutout[:, None], dropout
 
 
+def shift_images(images: torch.Tensor, pad: int, generator: torch.Generator) -> torch.Tensor:
+    """Random shift (DrQ): pad each image by `pad` pixels, repeating its border, and crop it back at
+    a random offset of 0 … 2·pad pixels per axis, drawn per image.
+
+    Args:
+        images: `(B, C, H, W)`.
+        pad: the largest shift [px]; 0 returns `images` unchanged.
+        generator: the random generator, on `images.device`.
+    """
+    if pad == 0:
+        return images
+    b, c, h, w = images.shape
+    padded = F.pad(images, (pad, pad, pad, pad), mode="replicate")
+    offsets = torch.randint(0, 2 * pad + 1, (b, 2), generator=generator, device=images.device)
+    rows = torch.arange(h, device=images.device)[None, :] + offsets[:, :1]  # (B, H)
+    cols = torch.arange(w, device=images.device)[None, :] + offsets[:, 1:]  # (B, W)
+    out = padded.gather(2, rows[:, None, :, None].expand(b, c, h, w + 2 * pad))
+    out = out.gather(3, cols[:, None, None, :].expand(b, c, h, w))
+    return out.contiguous(memory_format=torch.channels_last)
+
+
 def augment_images(
     images: torch.Tensor, cfg: AugmentConfig, generator: torch.Generator
 ) -> torch.Tensor:
@@ -61,11 +84,16 @@ def augment_images(
         generator: the random generator, on `images.device`.
 
     Returns:
-        `(B, 3, H, W)`, a new tensor with the same memory format.
+        `(B, 3, H, W)`, a new tensor (channels-last when shifted, else the input's memory format):
+        shifted by `cfg.shift` pixels at most, then occluded.
     """
-    if cfg.prob == 0.0:
+    if cfg.prob == 0.0 and cfg.shift == 0:
         return images
+    # the masks are drawn first, so that `shift` = 0 draws what it drew before the option existed
     cutout, dropout = occlusion_masks(
         images.shape[0], images.shape[-1], cfg, generator, images.device
     )
+    images = shift_images(images, cfg.shift, generator)
+    if cfg.prob == 0.0:
+        return images
     return images.clone().masked_fill_(cutout, CUTOUT_FILL).masked_fill_(dropout, DROPOUT_FILL)

@@ -98,6 +98,10 @@ class AugmentConfig:
     """CoarseDropout: probability that a cell of the coarse grid is dropped (set to black)."""
     dropout_size: float = 0.1
     """CoarseDropout: side of a grid cell, as a fraction of the image side."""
+    shift: int = 0
+    """Random shift [px] of every training image before the occlusion (DrQ, Kostrikov et al. 2020:
+    pad by `shift` repeating the border, crop back at a random offset); 0 = none. Against encoder
+    R's over-fitting to the demonstrations' images. Beyond the paper."""
 
     def __post_init__(self) -> None:
         for name in ("prob", "dropout_p"):
@@ -108,6 +112,8 @@ class AugmentConfig:
             value = getattr(self, name)
             if not 0.0 < value <= 1.0:
                 raise ConfigError(f"augment.{name}={value!r} must lie in (0, 1]")
+        if not isinstance(self.shift, int) or isinstance(self.shift, bool) or self.shift < 0:
+            raise ConfigError(f"augment.shift={self.shift!r} must be an integer >= 0 (pixels)")
 
 
 @dataclass(frozen=True)

@@ -112,12 +112,16 @@ def test_manipulation_arms_and_scales():
     assert coord.model.coord_channels and not base.model.coord_channels
     film = module.arm_config("perturb-all-target-3x-film", scale, 0, Path("x"))
     assert film.model.task_film and not base.model.task_film and film.steps == base.steps
+    shift = module.arm_config("perturb-all-target-3x-shift", scale, 0, Path("x"))
+    assert (shift.augment.shift, base.augment.shift) == (4, 0) and shift.steps == base.steps
+    assert shift.augment.prob == base.augment.prob  # the paper's occlusion stays on
     assert keypoint.steps == base.steps == 3 * scale.steps
     same = ("perturb_frames", "perturb_tasks", "perturb_labels")  # what chooses the data
     for arm in (
         "perturb-all-target-3x-keypoint",
         "perturb-all-target-3x-coord",
         "perturb-all-target-3x-film",
+        "perturb-all-target-3x-shift",
     ):
         assert {k: module.ARMS[arm].get(k) for k in same} == {
             k: module.ARMS[module.DEFAULT_ARM].get(k) for k in same

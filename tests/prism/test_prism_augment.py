@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
-from prism import AugmentConfig, augment_images
-from prism.augment import CUTOUT_FILL, occlusion_masks
+from prism import AugmentConfig, ConfigError, augment_images
+from prism.augment import CUTOUT_FILL, occlusion_masks, shift_images
 
 
 def images(batch: int = 64, size: int = 40) -> torch.Tensor:
@@ -70,3 +71,43 @@ def test_keeps_the_channels_last_layout() -> None:
     x = images().contiguous(memory_format=torch.channels_last)
     out = augment_images(x, AugmentConfig(prob=1.0), torch.Generator().manual_seed(0))
     assert out.is_contiguous(memory_format=torch.channels_last)
+
+
+def test_random_shift_moves_each_image_by_whole_pixels() -> None:
+    """`shift` = 3: each image is its input moved by a drawn (dy, dx) in −3 … 3 px (the border
+    repeated into the gap), the offsets differ between images, and the layout stays channels-last."""
+    x = torch.rand(32, 3, 16, 16).contiguous(memory_format=torch.channels_last)
+    out = shift_images(x, 3, torch.Generator().manual_seed(0))
+    assert out.shape == x.shape and out.is_contiguous(memory_format=torch.channels_last)
+    padded = torch.nn.functional.pad(x, (3, 3, 3, 3), mode="replicate")
+    found = []
+    for i in range(32):
+        hits = [
+            (dy, dx)
+            for dy in range(7)
+            for dx in range(7)
+            if torch.equal(out[i], padded[i, :, dy : dy + 16, dx : dx + 16])
+        ]
+        assert len(hits) == 1, f"image {i} is no shifted copy of its input"
+        found.append(hits[0])
+    assert len(set(found)) > 10  # drawn per image
+    assert shift_images(x, 0, torch.Generator()) is x
+
+
+def test_shift_zero_draws_the_occlusion_it_drew_before() -> None:
+    """With `shift` = 0 the occlusion is what the masks alone give (a run made before the option
+    resumes the same), and `prob` = 0 with a shift only shifts."""
+    cfg = AugmentConfig(prob=1.0)
+    x = torch.rand(8, 3, 20, 20)
+    cutout, dropout = occlusion_masks(8, 20, cfg, torch.Generator().manual_seed(3), x.device)
+    expected = x.clone().masked_fill_(cutout, CUTOUT_FILL).masked_fill_(dropout, 0.0)
+    assert torch.equal(augment_images(x, cfg, torch.Generator().manual_seed(3)), expected)
+    only_shift = augment_images(x, AugmentConfig(prob=0.0, shift=2), torch.Generator())
+    assert not torch.equal(only_shift, x) and not bool((only_shift == CUTOUT_FILL).any())
+
+
+def test_bad_shift_is_named() -> None:
+    """A negative or fractional shift names the value."""
+    for bad in (-1, 2.5):
+        with pytest.raises(ConfigError, match=rf"augment.shift={bad!r} must be an integer >= 0"):
+            AugmentConfig(shift=bad)  # type: ignore[arg-type]
