@@ -145,6 +145,16 @@ ARMS: dict[str, dict[str, Any]] = {
         "steps_factor": 3,
         "augment": {"shift": 4},
     },
+    # the default arm with proprioception: encoder R also reads the arm's joint angles (privileged
+    # in the paper; a real robot's encoders measure them), so the camera must find the task, not
+    # the hand. Beyond the paper; not yet run
+    "perturb-all-target-3x-joints": {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": TASKS,
+        "steps_factor": 3,
+        "model": {"onboard_state": ("joints",)},
+    },
 }
 #: The configuration the project runs (magic run's quick preset on these four tasks).
 DEFAULT_ARM = "perturb-all-target-3x"

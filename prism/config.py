@@ -70,15 +70,25 @@ class ModelConfig:
     (z_R, z_M), standardised, e.g. `ee` (hand position, orientation, fingers); empty: no head. Beyond
     the paper: it makes encoder R report where the hand is (docs/prism.md, "State head")."""
 
+    onboard_state: tuple[str, ...] = ()
+    """Privileged keys that encoder R reads beside the image, standardised, e.g. `joints` (the arm's
+    joint angles and gripper aperture: proprioception, which a real robot's encoders measure) or
+    `ee_cmd` (the pose its own controller commanded); empty: none, as in the paper, which keeps the
+    joints privileged. `Policy.act` then needs the observation's `privileged` in onboard mode too
+    (only these keys are read). Beyond the paper: the camera then has to find the task, not the
+    hand."""
+
     def __post_init__(self) -> None:
         _check_choice("model.image_encoder", self.image_encoder, ImageEncoderName)
-        object.__setattr__(self, "state_head", tuple(self.state_head))
-        unknown = [k for k in self.state_head if k not in PRIVILEGED_KEYS]
-        if unknown or len(set(self.state_head)) != len(self.state_head):
-            raise ConfigError(
-                f"model.state_head={list(self.state_head)!r} must name distinct privileged keys "
-                f"of {list(PRIVILEGED_KEYS)}"
-            )
+        for name in ("state_head", "onboard_state"):
+            keys = tuple(getattr(self, name))
+            object.__setattr__(self, name, keys)
+            unknown = [k for k in keys if k not in PRIVILEGED_KEYS]
+            if unknown or len(set(keys)) != len(keys):
+                raise ConfigError(
+                    f"model.{name}={list(keys)!r} must name distinct privileged keys "
+                    f"of {list(PRIVILEGED_KEYS)}"
+                )
         for name in ("embed_dim", "morph_dim", "hidden_dim"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:

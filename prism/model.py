@@ -127,6 +127,7 @@ class ImageEncoder(nn.Module):
         embed: int,
         coords: bool = False,
         film: bool = False,
+        state: int = 0,
     ) -> None:
         super().__init__()
         if cnn == "keypoint":
@@ -149,11 +150,18 @@ class ImageEncoder(nn.Module):
                 nn.init.zeros_(linear.weight)
                 nn.init.zeros_(linear.bias)
         self.image_fc = nn.Sequential(nn.Linear(width, hidden), nn.ReLU())
-        self.fuse = mlp([hidden + GOAL_DIM + TASK_DIM, hidden, embed])
+        self.fuse = mlp([hidden + GOAL_DIM + TASK_DIM + state, hidden, embed])
 
-    def forward(self, image: torch.Tensor, goal: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
-        """`image` (B, 3, H, W) in [0, 1], `goal` (B, 7) standardised, `task` (B, 4) → (B, D)."""
-        return self.embed(self.features(image - 0.5, task), goal, task)
+    def forward(
+        self,
+        image: torch.Tensor,
+        goal: torch.Tensor,
+        task: torch.Tensor,
+        state: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """`image` (B, 3, H, W) in [0, 1], `goal` (B, 7) standardised, `task` (B, 4), and `state`
+        (B, k) standardised when the encoder reads one → (B, D)."""
+        return self.embed(self.features(image - 0.5, task), goal, task, state)
 
     def features(
         self, x: torch.Tensor, task: torch.Tensor, cnn: nn.Sequential | None = None
@@ -171,10 +179,17 @@ class ImageEncoder(nn.Module):
             x = layer(x)
         return x
 
-    def embed(self, features: torch.Tensor, goal: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+    def embed(
+        self,
+        features: torch.Tensor,
+        goal: torch.Tensor,
+        task: torch.Tensor,
+        state: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """z_R (B, D) from the CNN's output `features` (any float dtype; the rest runs in float32)."""
         x = self.image_fc(features.float())
-        return F.normalize(self.fuse(torch.cat([x, goal, task], dim=-1)), dim=-1)
+        parts = [x, goal, task] if state is None else [x, goal, task, state]
+        return F.normalize(self.fuse(torch.cat(parts, dim=-1)), dim=-1)
 
     def pixel_cnn(self, dtype: torch.dtype = torch.float32) -> nn.Sequential:
         """A copy of the CNN for inference, in `dtype`, that reads pixels as they come.
@@ -214,8 +229,11 @@ class MagicModel(nn.Module):
         self.cfg = cfg
         self.normalizer = Normalizer(stats)
         h = cfg.hidden_dim
+        # The privileged entries R reads (proprioception), absent unless configured.
+        onboard = privileged_columns(cfg.onboard_state)
+        self.register_buffer("onboard_columns", torch.tensor(onboard, dtype=torch.long), False)
         self.onboard_encoder = ImageEncoder(
-            cfg.image_encoder, h, cfg.embed_dim, cfg.coord_channels, cfg.task_film
+            cfg.image_encoder, h, cfg.embed_dim, cfg.coord_channels, cfg.task_film, len(onboard)
         )
         self.privileged_encoder = mlp([PRIVILEGED_DIM + TASK_DIM, h, h, cfg.embed_dim])
         self.morph_encoder = mlp([MORPH_DIM, h, cfg.morph_dim])
@@ -264,9 +282,18 @@ class MagicModel(nn.Module):
         goal = inputs["goal"]
         return goal if self.cfg.onboard_goal else torch.zeros_like(goal)
 
+    def onboard_state(self, inputs: Mapping[str, torch.Tensor]) -> torch.Tensor | None:
+        """The (B, k) prepared `privileged` entries of `model.onboard_state`, or None without."""
+        if not self.cfg.onboard_state:
+            return None
+        columns: torch.Tensor = self.onboard_columns  # type: ignore[assignment]  # a buffer
+        return inputs["privileged"][:, columns]
+
     def encode_onboard(self, inputs: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        """z_R (B, D) from prepared `image`, `goal`, `task`."""
-        return self.onboard_encoder(inputs["image"], self.onboard_goal(inputs), inputs["task"])
+        """z_R (B, D) from prepared `image`, `goal`, `task` (and `privileged` when R reads some)."""
+        return self.onboard_encoder(
+            inputs["image"], self.onboard_goal(inputs), inputs["task"], self.onboard_state(inputs)
+        )
 
     def encode_privileged(self, inputs: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """z_P (B, D) from prepared `privileged`, `task`."""

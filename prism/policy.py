@@ -26,9 +26,10 @@ _INPUTS: dict[str, tuple[str, ...]] = {
 
 
 def observation_batch(
-    obs: Mapping[str, Any], mode: Mode, image_size: int
+    obs: Mapping[str, Any], mode: Mode, image_size: int, proprioception: bool = False
 ) -> tuple[dict[str, np.ndarray], bool]:
-    """Check an env observation (one, or a batch with a leading axis B) and make a model batch.
+    """Check an env observation (one, or a batch with a leading axis B) and make a model batch;
+    `proprioception`: onboard mode reads `privileged` too (`model.onboard_state`).
 
     Returns:
         `(batch, single)`: arrays with a leading axis B, and whether `obs` was one observation.
@@ -36,15 +37,16 @@ def observation_batch(
     Raises:
         ObservationError: a key is missing, or an array has the wrong shape or dtype.
     """
-    missing = [key for key in _INPUTS[mode] if key not in obs]
+    keys = _INPUTS[mode] + (("privileged",) if proprioception and mode == "onboard" else ())
+    missing = [key for key in keys if key not in obs]
     if missing:
         raise ObservationError(
-            f"mode {mode!r} needs observation keys {list(_INPUTS[mode])}; missing {missing}"
+            f"mode {mode!r} needs observation keys {list(keys)}; missing {missing}"
         )
     morph = np.asarray(obs["morph"], dtype=np.float32)
     single = morph.ndim == 1
     batch: dict[str, np.ndarray] = {}
-    for key in _INPUTS[mode]:
+    for key in keys:
         if key == "image":
             value = np.asarray(obs["image"])
             expected: tuple[int, ...] = (image_size, image_size, 3)
@@ -159,7 +161,8 @@ class Policy:
                 f"mode {mode!r} uses an encoder that regime {self.config.regime!r} does not train; "
                 f"use mode={other!r}"
             )
-        batch, single = observation_batch(obs, mode, self.stats.image_size)
+        proprioception = bool(self.model.cfg.onboard_state)  # R reads privileged entries
+        batch, single = observation_batch(obs, mode, self.stats.image_size, proprioception)
         model = self.model
         cnn = self._cnn() if mode == "onboard" else None
         with torch.inference_mode():
@@ -172,7 +175,10 @@ class Policy:
                 assert pixels is not None
                 x = pixels.to(model.device).permute(0, 3, 1, 2).to(self._dtype).sub_(127.5)
                 encoder, task = model.onboard_encoder, inputs["task"]
-                z = encoder.embed(encoder.features(x, task, cnn), model.onboard_goal(inputs), task)
+                features = encoder.features(x, task, cnn)
+                z = encoder.embed(
+                    features, model.onboard_goal(inputs), task, model.onboard_state(inputs)
+                )
             action = model.to_env_action(model.policy(z, model.encode_morph(inputs)))
         out = action.cpu().numpy().astype(np.float32)
         return out[0] if single else out

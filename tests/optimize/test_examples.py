@@ -115,6 +115,8 @@ def test_manipulation_arms_and_scales():
     shift = module.arm_config("perturb-all-target-3x-shift", scale, 0, Path("x"))
     assert (shift.augment.shift, base.augment.shift) == (4, 0) and shift.steps == base.steps
     assert shift.augment.prob == base.augment.prob  # the paper's occlusion stays on
+    joints = module.arm_config("perturb-all-target-3x-joints", scale, 0, Path("x"))
+    assert (joints.model.onboard_state, base.model.onboard_state) == (("joints",), ())
     assert keypoint.steps == base.steps == 3 * scale.steps
     same = ("perturb_frames", "perturb_tasks", "perturb_labels")  # what chooses the data
     for arm in (
@@ -122,6 +124,7 @@ def test_manipulation_arms_and_scales():
         "perturb-all-target-3x-coord",
         "perturb-all-target-3x-film",
         "perturb-all-target-3x-shift",
+        "perturb-all-target-3x-joints",
     ):
         assert {k: module.ARMS[arm].get(k) for k in same} == {
             k: module.ARMS[module.DEFAULT_ARM].get(k) for k in same

@@ -20,6 +20,7 @@ from prism import (
     PrismDataset,
 )
 from prism.model import AddCoords
+from prism.schema import flatten_privileged
 
 
 @pytest.fixture(scope="module")
@@ -83,6 +84,8 @@ def test_privileged_mode_ignores_the_image(policy: Policy) -> None:
 def _training_path(model: MagicModel, obs: dict) -> np.ndarray:
     """π_R's actions the way training computes them: `prepare` (pixels / 255), then forward."""
     batch = {k: torch.tensor(np.array(v)) for k, v in obs.items() if k != "privileged"}
+    if "privileged" in obs:  # as a dataset batch carries it (`model.onboard_state` reads it)
+        batch["privileged"] = torch.from_numpy(flatten_privileged(obs["privileged"]))
     with torch.no_grad():
         inputs = model.prepare(batch)
         z = model.encode_onboard(inputs)
@@ -241,3 +244,26 @@ def test_task_film_starts_as_the_plain_cnn_and_learns_per_task(
     )
     fast = Policy(film, PRISMConfig(), precision="bfloat16").act(obs)
     np.testing.assert_allclose(fast, _training_path(film, obs), atol=0.05, rtol=0)
+
+
+def test_onboard_state_feeds_proprioception_to_encoder_r(dataset_dir: Path) -> None:
+    """`model.onboard_state = ("joints",)`: z_R depends on the joints and on no other privileged
+    entry; `act` in onboard mode then needs `privileged` (named when missing) and computes what
+    training computes; a key that is not privileged is named."""
+    torch.manual_seed(5)
+    stats = PrismDataset(dataset_dir).statistics()
+    model = MagicModel(ModelConfig(hidden_dim=32, onboard_state=("joints",)), stats).eval()
+    policy, obs = Policy(model, PRISMConfig()), random_observation(batch=3, seed=8)
+    before = policy.act(obs)
+    np.testing.assert_allclose(before, _training_path(model, obs), atol=2e-5, rtol=0)
+    other = {**obs, "privileged": {**obs["privileged"], "object": obs["privileged"]["object"] + 1}}
+    np.testing.assert_array_equal(policy.act(other), before)  # only the joints are read
+    moved = {**obs, "privileged": {**obs["privileged"], "joints": obs["privileged"]["joints"] + 1}}
+    assert np.abs(policy.act(moved) - before).max() > 1e-4
+    del obs["privileged"]
+    with pytest.raises(ObservationError, match=r"needs observation keys .*'privileged'"):
+        policy.act(obs)
+    plain = Policy(MagicModel(ModelConfig(hidden_dim=32), stats), PRISMConfig())
+    assert plain.act(obs).shape == (3, 8)  # without onboard_state π_R needs no privileged state
+    with pytest.raises(ConfigError, match=r"model.onboard_state=\['camera'\] must name"):
+        ModelConfig(onboard_state=("camera",))

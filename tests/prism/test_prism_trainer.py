@@ -313,6 +313,29 @@ def test_state_head_learns_the_hand_position(tiny_dir: Path, make_config: MakeCo
     assert load_policy(cfg.out).model.state_head is not None
 
 
+def test_options_beyond_the_paper_train_and_load_back(
+    tiny_dir: Path, make_config: MakeConfig
+) -> None:
+    """FiLM, proprioception for R and the random shift train together, and the saved run acts as
+    the trained network did (the new fields travel in config.json)."""
+    cfg = make_config(
+        steps=20,
+        batch_size=8,
+        model=ModelConfig(hidden_dim=32, task_film=True, onboard_state=("joints", "ee_cmd")),
+        augment=AugmentConfig(shift=3),
+    )
+    policy = Trainer(cfg).fit(tiny_dir)
+    loaded = load_policy(cfg.out)
+    assert loaded.config.augment.shift == 3 and loaded.model.cfg.onboard_state == (
+        "joints",
+        "ee_cmd",
+    )
+    film = loaded.model.onboard_encoder.film
+    assert film is not None and any(bool(p.abs().sum() > 0) for p in film.parameters())  # trained
+    obs = random_observation(batch=2, seed=9)
+    np.testing.assert_allclose(loaded.act(obs), policy.act(obs), atol=1e-6, rtol=0)
+
+
 def test_state_weight_without_a_head_is_refused(make_config: MakeConfig) -> None:
     """weight_state > 0 with no state head is a ConfigError that says what to set."""
     with pytest.raises(ConfigError, match="state-head"):
