@@ -142,13 +142,11 @@ class ImageEncoder(nn.Module):
             width = channels * _POOLED**2
         self.cnn = nn.Sequential(*convs)
         # one (γ, β) map per ReLU of the stack, i.e. per convolution of `layers`
-        self.film = (
-            nn.ModuleList(nn.Linear(TASK_DIM, 2 * out) for out, _, _ in layers) if film else None
-        )
-        if self.film is not None:
-            for linear in self.film:
-                nn.init.zeros_(linear.weight)
-                nn.init.zeros_(linear.bias)
+        maps = [nn.Linear(TASK_DIM, 2 * out) for out, _, _ in layers] if film else []
+        for linear in maps:
+            nn.init.zeros_(linear.weight)
+            nn.init.zeros_(linear.bias)
+        self.film = nn.ModuleList(maps) if film else None
         self.image_fc = nn.Sequential(nn.Linear(width, hidden), nn.ReLU())
         self.fuse = mlp([hidden + GOAL_DIM + TASK_DIM + state, hidden, embed])
 
@@ -164,7 +162,7 @@ class ImageEncoder(nn.Module):
         return self.embed(self.features(image - 0.5, task), goal, task, state)
 
     def features(
-        self, x: torch.Tensor, task: torch.Tensor, cnn: nn.Sequential | None = None
+        self, x: torch.Tensor, task: torch.Tensor, cnn: nn.Module | None = None
     ) -> torch.Tensor:
         """The CNN's output for its input `x` (`self.cnn`'s, or that of `cnn`, a `pixel_cnn` copy),
         with the task's FiLM before each ReLU when the encoder has it."""
@@ -172,7 +170,7 @@ class ImageEncoder(nn.Module):
         if self.film is None:
             return cnn(x)
         films = iter(self.film)
-        for layer in cnn:
+        for layer in cnn.children():
             if isinstance(layer, nn.ReLU):
                 gamma, beta = next(films)(task.float()).to(x.dtype)[..., None, None].chunk(2, dim=1)
                 x = x * (1.0 + gamma) + beta
