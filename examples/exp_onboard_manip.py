@@ -147,7 +147,7 @@ ARMS: dict[str, dict[str, Any]] = {
     },
     # the default arm with proprioception: encoder R also reads the arm's joint angles (privileged
     # in the paper; a real robot's encoders measure them), so the camera must find the task, not
-    # the hand. Beyond the paper; not yet run
+    # the hand. Beyond the paper; π_R collapsed on seed 0 (docs/results.md, session 13)
     "perturb-all-target-3x-joints": {
         "rotation_action": "target",
         "perturb_frames": 32,
