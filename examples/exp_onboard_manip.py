@@ -155,6 +155,16 @@ ARMS: dict[str, dict[str, Any]] = {
         "steps_factor": 3,
         "model": {"onboard_state": ("joints",)},
     },
+    # the default arm with a moving average of the weights (Polyak averaging, decay 0.999):
+    # against the noise of the last steps' weights, the seeds' spread above. The run's own
+    # optimiser weights are scored too (row "<arm>@raw"), the same training: a paired comparison
+    "perturb-all-target-3x-ema": {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": TASKS,
+        "steps_factor": 3,
+        "ema_decay": 0.999,
+    },
 }
 #: The configuration the project runs (magic run's quick preset on these four tasks).
 DEFAULT_ARM = "perturb-all-target-3x"
@@ -233,6 +243,7 @@ def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
         steps=scale.steps * fields.get("steps_factor", 1),
         batch_size=scale.batch_size,
         seed=seed,
+        ema_decay=fields.get("ema_decay", 0.0),
         rotation_action=fields.get("rotation_action", "delta"),
         model=ModelConfig(**fields.get("model", {})),
         augment=AugmentConfig(**fields.get("augment", {})),
@@ -281,31 +292,34 @@ def main(args: Args) -> dict[str, Any]:
                 functools.partial(PrismDataset, folders, cache_images=True),
                 "onboard manipulation",
             )
-            t_eval = time.perf_counter()
-            row: dict[str, Any] = {
-                "arm": arm,
-                "seed": seed,
-                "config": ARMS[arm],
-                "demonstrations_per_task": scale.episodes,
-                "steps": cfg.steps,
-                "collect_min": collect_s / 60,
-                "train_min": train_s / 60,
-                "policy": str(cfg.out),
-            }
-            for task in TASKS:
-                row[task] = scored(cfg.out, task, "onboard", evals)
-                row[f"{task} π_P"] = scored(cfg.out, task, "privileged", evals)
-            row["eval_min"] = (time.perf_counter() - t_eval) / 60
-            for suffix in ("", " π_P"):  # pooled over the three manipulation tasks
-                wins = sum(row[t + suffix]["wins"] for t in MANIPULATION)
-                n = sum(row[t + suffix]["episodes"] for t in MANIPULATION)
-                row["manipulation" + suffix] = {
-                    "success": wins / n,
-                    "ci95": list(wilson_interval(wins, n)),
-                    "episodes": n,
+            # an averaged run is also scored with its optimiser's weights: the same training
+            for weights in ("auto", "raw") if cfg.ema_decay else ("auto",):
+                t_eval = time.perf_counter()
+                row: dict[str, Any] = {
+                    "arm": arm if weights == "auto" else f"{arm}@{weights}",
+                    "seed": seed,
+                    "config": ARMS[arm] | ({} if weights == "auto" else {"weights": weights}),
+                    "demonstrations_per_task": scale.episodes,
+                    "steps": cfg.steps,
+                    "collect_min": collect_s / 60,
+                    "train_min": train_s / 60,
+                    "policy": str(cfg.out),
                 }
-            rows.append(row)
-            print(f"onboard manipulation: {arm} seed {seed}: {_line(row)}", flush=True)
+                config = dataclasses.replace(evals, weights=weights)
+                for task in TASKS:
+                    row[task] = scored(cfg.out, task, "onboard", config)
+                    row[f"{task} π_P"] = scored(cfg.out, task, "privileged", config)
+                row["eval_min"] = (time.perf_counter() - t_eval) / 60
+                for suffix in ("", " π_P"):  # pooled over the three manipulation tasks
+                    wins = sum(row[t + suffix]["wins"] for t in MANIPULATION)
+                    n = sum(row[t + suffix]["episodes"] for t in MANIPULATION)
+                    row["manipulation" + suffix] = {
+                        "success": wins / n,
+                        "ci95": list(wilson_interval(wins, n)),
+                        "episodes": n,
+                    }
+                rows.append(row)
+                print(f"onboard manipulation: {row['arm']} seed {seed}: {_line(row)}", flush=True)
     payload = {
         "experiment": NAME,
         "scale": dataclasses.asdict(scale) | {"name": args.scale},

@@ -99,6 +99,7 @@ def _run_batch(
     image_size: int | None,
     envs_per_worker: int,
     precision: str = "float32",
+    weights: str = "auto",
 ) -> list[tuple[int, bool, int, dict[str, float], dict[str, float]]]:
     """Episodes ``seeds`` on ``envs_per_worker`` envs stepped together.
 
@@ -114,10 +115,10 @@ def _run_batch(
         # One thread: with MuJoCo (or another worker) on the other core, torch's second OpenMP
         # thread stalls every op (a batch of 8 took 77–210 ms instead of 4 ms; docs/performance.md).
         torch.set_num_threads(1)
-        key = (policy_path, precision)
+        key = (policy_path, precision, weights)
         policy = _POLICIES.get(key) or _POLICIES.setdefault(
             key,
-            load_policy(policy_path, precision=precision),  # type: ignore[arg-type]
+            load_policy(policy_path, precision=precision, weights=weights),  # type: ignore[arg-type]
         )
     env_id = morphgym.ENV_IDS[task]
     image_size = image_size_for(image_size, policy)
@@ -162,7 +163,7 @@ def _run_batch(
     return out
 
 
-_POLICIES: dict[tuple[str | None, str], Any] = {}
+_POLICIES: dict[tuple[str | None, str, str], Any] = {}
 
 
 def image_size_for(image_size: int | None, policy: Any) -> int:
@@ -209,6 +210,9 @@ class EvalConfig:
         precision: ``float32`` or ``bfloat16`` image convolutions (``prism.Policy``): bfloat16
             convolutions are ~2× faster on CPUs with native bfloat16 and change individual
             episodes, not the success rate beyond the noise (docs/prism.md, "Precision").
+        weights: ``auto`` (a run's moving average of its weights where it kept one,
+            ``PRISMConfig.ema_decay``), ``raw`` (the optimiser's weights) or ``ema``; see
+            ``prism.load_policy``.
 
     On a command line (``magic optimize --eval.workers 2``, :class:`optimize.search.SearchConfig`)
     the last five are flags, each also under its own name (``--workers``, as before the search
@@ -235,8 +239,11 @@ class EvalConfig:
         Precision,
         flag("the policy's image convolutions; bfloat16 is faster on CPUs with it", "precision"),
     ] = "float32"
+    weights: tyro.conf.Suppress[Literal["auto", "raw", "ema"]] = "auto"
 
     def __post_init__(self) -> None:
+        if self.weights not in ("auto", "raw", "ema"):
+            raise EvaluationError(f"weights {self.weights!r} is not 'auto', 'raw' or 'ema'")
         if self.mode not in ("onboard", "privileged", "expert"):
             raise EvaluationError(f"mode {self.mode!r} is not 'onboard', 'privileged' or 'expert'")
         if self.precision not in ("float32", "bfloat16"):
@@ -298,7 +305,7 @@ def evaluate(
     path = None if policy is None else str(policy)
     args = (path, mode, design, task)
     calls = [
-        (*args, c, cfg.image_size, cfg.envs_per_worker, cfg.precision)
+        (*args, c, cfg.image_size, cfg.envs_per_worker, cfg.precision, cfg.weights)
         for c in (seeds[i::workers] for i in range(workers))
         if c
     ]

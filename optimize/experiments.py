@@ -313,13 +313,15 @@ def cached_evaluation(
 ) -> dict[str, Any]:
     """``summary`` of :func:`evaluate` of ``policy`` (a PRISM run) on ``design`` and ``task``,
     kept beside the policy: ``<policy>/evals/<stem>_<mode>_<episodes>_<seed>.json`` (``stem`` names
-    the design, and the task where there are several), with the size and modification time of the
+    the design, and the task where there are several; ``_raw`` or ``_ema`` follows the mode when
+    ``config.weights`` names them), with the size and modification time of the
     policy's ``checkpoint.pt``. A later call for the same checkpoint reads the file back; one for a
     retrained policy evaluates afresh.
     """
     checkpoint = (policy / "checkpoint.pt").stat()
     stamp = [checkpoint.st_size, checkpoint.st_mtime_ns]
-    cache = policy / "evals" / f"{stem}_{config.mode}_{config.episodes}_{config.seed}.json"
+    weights = "" if config.weights == "auto" else f"_{config.weights}"
+    cache = policy / "evals" / f"{stem}_{config.mode}{weights}_{config.episodes}_{config.seed}.json"
     if cache.exists():
         saved = json.loads(cache.read_text())
         if saved.get("checkpoint") == stamp:

@@ -1,9 +1,11 @@
 """Checkpoints: one file, loadable with `torch.load(weights_only=True)` (no code is unpickled).
 
 The file holds a dict of plain values: `format`, `format_version`, `step`, `config` and `stats`
-(JSON text), `model` (the state dict: tensors only) and `optimizer` (Adam's state dict: tensors,
-numbers, lists and dicts). Every source of randomness of a run is seeded from (seed, step), so
-these are all a resumed run needs to take exactly the step the killed one would have taken.
+(JSON text), `model` (the state dict: tensors only), `optimizer` (Adam's state dict: tensors,
+numbers, lists and dicts) and, for a run with `ema_decay` > 0, `ema` (the averaged weights, a state
+dict like `model`; absent otherwise, so older files read as before). Every source of randomness
+of a run is seeded from (seed, step), so these are all a resumed run needs to take exactly the step
+the killed one would have taken.
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ class Checkpoint:
     """`MagicModel` state dict."""
     optimizer: dict[str, Any]
     """Adam state dict."""
+    ema: dict[str, torch.Tensor] | None = None
+    """The exponential moving average of the weights (`PRISMConfig.ema_decay`), or None."""
 
 
 def checkpoint_path(path: str | Path) -> Path:
@@ -61,6 +65,8 @@ def save_checkpoint(path: str | Path, checkpoint: Checkpoint) -> None:
         "model": checkpoint.model,
         "optimizer": checkpoint.optimizer,
     }
+    if checkpoint.ema is not None:
+        payload["ema"] = checkpoint.ema
     tmp = path.with_name(path.name + ".tmp")
     torch.save(payload, tmp)
     os.replace(tmp, path)
@@ -111,6 +117,7 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
             stats=stats,
             model=payload["model"],
             optimizer=payload["optimizer"],
+            ema=payload.get("ema"),
         )
     except (KeyError, TypeError, AttributeError, json.JSONDecodeError, ConfigError) as err:
         raise CheckpointError(f"{path}: malformed prism checkpoint: {err!r}") from err

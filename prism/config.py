@@ -144,6 +144,11 @@ class PRISMConfig:
     """Samples per step."""
     lr: float = 3e-4
     """Adam learning rate (paper: 3e-4)."""
+    ema_decay: float = 0.0
+    """Decay of an exponential moving average of the weights (Polyak averaging), e.g. 0.999; 0 =
+    none (the paper). With it the checkpoint keeps the averaged weights beside the optimiser's, and
+    the policy acts with the averaged ones (`load_policy(weights=...)` chooses). Against the noise
+    of the last steps' weights, which behaviour cloning's closed loop feels. Beyond the paper."""
     seed: int = 0
     """Seed of the initial weights, the sample order and the augmentation."""
     weight_bc_onboard: float = 1.0
@@ -227,6 +232,8 @@ class PRISMConfig:
             if not isinstance(value, int) or value < 0:
                 raise ConfigError(f"{name}={value!r} must be an integer >= 0")
         _check_positive("lr", self.lr)
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ConfigError(f"ema_decay={self.ema_decay!r} must lie in [0, 1) (0 = no average)")
         _check_positive("huber_delta", self.huber_delta)
         for name in (
             "weight_bc_onboard",

@@ -18,6 +18,8 @@ from prism.stats import Statistics
 
 Mode = Literal["onboard", "privileged"]
 Precision = Literal["float32", "bfloat16"]
+Weights = Literal["auto", "raw", "ema"]
+WEIGHTS: tuple[str, ...] = ("auto", "raw", "ema")
 _DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 _INPUTS: dict[str, tuple[str, ...]] = {
     "onboard": ("image", "goal", "task", "morph"),
@@ -185,7 +187,10 @@ class Policy:
 
 
 def load_policy(
-    path: str | Path, device: str | torch.device = "cpu", precision: Precision = "float32"
+    path: str | Path,
+    device: str | torch.device = "cpu",
+    precision: Precision = "float32",
+    weights: Weights = "auto",
 ) -> Policy:
     """Load a policy from a run folder (its latest checkpoint) or a checkpoint file.
 
@@ -193,17 +198,28 @@ def load_policy(
         path: a run folder or a checkpoint file.
         device: where the weights go.
         precision: ``float32`` (as trained) or ``bfloat16`` convolutions; see `Policy`.
+        weights: ``auto`` (the moving average of a run with ``ema_decay``, else the optimiser's
+            weights), ``raw`` (the optimiser's weights) or ``ema`` (the average; an error without).
 
     Raises:
-        CheckpointError: see `load_checkpoint`; or the weights do not fit the saved config.
-        ConfigError: an unknown precision.
+        CheckpointError: see `load_checkpoint`; the weights do not fit the saved config; or
+            ``weights="ema"`` for a run that kept no average.
+        ConfigError: an unknown precision or weights.
     """
     if precision not in _DTYPES:
         raise ConfigError(f"precision={precision!r} is not one of {list(_DTYPES)}")
+    if weights not in WEIGHTS:
+        raise ConfigError(f"weights={weights!r} is not one of {list(WEIGHTS)}")
     checkpoint = load_checkpoint(path, map_location=device)
+    if weights == "ema" and checkpoint.ema is None:
+        raise CheckpointError(
+            f"{path}: weights='ema' asked, but the run kept no moving average (ema_decay "
+            f"{checkpoint.config.ema_decay}); use 'auto' or 'raw'"
+        )
+    state = checkpoint.model if weights == "raw" or checkpoint.ema is None else checkpoint.ema
     model = build_model(checkpoint.config.model, checkpoint.stats, device)
     try:
-        model.load_state_dict(checkpoint.model)
+        model.load_state_dict(state)
     except RuntimeError as err:
         raise CheckpointError(
             f"{path}: the weights do not fit the saved model config: {err}"

@@ -7,6 +7,7 @@ encode → losses of the regime → step → log / evaluate / checkpoint.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import os
@@ -47,6 +48,29 @@ RESUME_OVERRIDES = (
     "progress",
 )
 """Config fields a resumed run may change; every other field must match the saved run."""
+
+
+def averaged_copy(model: MagicModel) -> MagicModel:
+    """A copy of `model` that holds the moving average of its weights (never trained itself)."""
+    average = copy.deepcopy(model)
+    average.requires_grad_(False)
+    average.eval()
+    return average
+
+
+def ema_decay(decay: float, step: int) -> float:
+    """The average's decay at `step` (1-based): `decay`, but at most (1 + step) / (10 + step), so
+    that the first steps are not averaged with the random initial weights for long."""
+    return min(decay, (1.0 + step) / (10.0 + step))
+
+
+@torch.no_grad()
+def update_average(average: torch.nn.Module, model: torch.nn.Module, decay: float) -> None:
+    """average ← decay · average + (1 − decay) · model, per weight; buffers are copied."""
+    for mine, theirs in zip(average.parameters(), model.parameters(), strict=True):
+        mine.lerp_(theirs.detach(), 1.0 - decay)
+    for buffer, source in zip(average.buffers(), model.buffers(), strict=True):
+        buffer.copy_(source)
 
 
 def resolve_device(name: str) -> torch.device:
@@ -213,12 +237,16 @@ class Trainer:
         optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
         start = 0
         if initial:
-            model.load_state_dict(initial.model)
+            # a policy of an averaged run acts with its average: fine-tune from what acted
+            model.load_state_dict(initial.ema if initial.ema is not None else initial.model)
         if resumed:
             model.load_state_dict(resumed.model)
             optimizer.load_state_dict(resumed.optimizer)
             start = resumed.step
-        policy = Policy(model, cfg, start)
+        ema = averaged_copy(model) if cfg.ema_decay else None
+        if ema is not None and resumed is not None and resumed.ema is not None:
+            ema.load_state_dict(resumed.ema)
+        policy = Policy(ema if ema is not None else model, cfg, start)
         log = MetricsLog(out / "metrics.jsonl", keep_until=start)
         loader = torch.utils.data.DataLoader(
             dataset,
@@ -257,6 +285,8 @@ class Trainer:
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
+            if ema is not None:
+                update_average(ema, model, ema_decay(cfg.ema_decay, step))
 
             for key, value in {"loss": loss, **terms}.items():
                 sums[key] = sums.get(key, 0.0) + value.detach().float()
@@ -277,7 +307,14 @@ class Trainer:
             if (cfg.checkpoint_every and step % cfg.checkpoint_every == 0) or step == cfg.steps:
                 save_checkpoint(
                     out / CHECKPOINT_NAME,
-                    Checkpoint(step, cfg, stats, model.state_dict(), optimizer.state_dict()),
+                    Checkpoint(
+                        step,
+                        cfg,
+                        stats,
+                        model.state_dict(),
+                        optimizer.state_dict(),
+                        None if ema is None else ema.state_dict(),
+                    ),
                 )
         bar.close()
         model.eval()

@@ -117,6 +117,8 @@ def test_manipulation_arms_and_scales():
     assert shift.augment.prob == base.augment.prob  # the paper's occlusion stays on
     joints = module.arm_config("perturb-all-target-3x-joints", scale, 0, Path("x"))
     assert (joints.model.onboard_state, base.model.onboard_state) == (("joints",), ())
+    ema = module.arm_config("perturb-all-target-3x-ema", scale, 0, Path("x"))
+    assert (ema.ema_decay, base.ema_decay) == (0.999, 0.0) and ema.steps == base.steps
     assert keypoint.steps == base.steps == 3 * scale.steps
     same = ("perturb_frames", "perturb_tasks", "perturb_labels")  # what chooses the data
     for arm in (

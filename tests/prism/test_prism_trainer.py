@@ -105,6 +105,37 @@ def test_resume_takes_the_same_next_steps(dataset_dir: Path, make_config: MakeCo
     assert got == expected  # steps 1 … 5 once each, the same losses
 
 
+def test_moving_average_of_the_weights(dataset_dir: Path, make_config: MakeConfig) -> None:
+    """With ema_decay the policy acts with the average, kept in the checkpoint beside the
+    optimiser's weights (load_policy chooses); a resumed run averages as an uninterrupted one."""
+    plain = make_config(steps=5, out=make_config().out / "plain")
+    policy_plain = Trainer(plain).fit(dataset_dir)
+    assert "ema" not in torch.load(plain.out / "checkpoint.pt", weights_only=True)
+    with pytest.raises(CheckpointError, match="no moving average"):
+        load_policy(plain.out, weights="ema")
+
+    straight = make_config(steps=5, ema_decay=0.5, out=make_config().out / "straight")
+    policy = Trainer(straight).fit(dataset_dir)
+    raw, ema = load_policy(straight.out, weights="raw"), load_policy(straight.out)
+    obs = random_observation(batch=3)
+    for mode in ("onboard", "privileged"):
+        # the average only watches: the optimiser's weights are those of the plain run
+        np.testing.assert_array_equal(raw.act(obs, mode=mode), policy_plain.act(obs, mode=mode))
+        np.testing.assert_array_equal(ema.act(obs, mode=mode), policy.act(obs, mode=mode))
+        assert not np.allclose(ema.act(obs, mode=mode), raw.act(obs, mode=mode))
+
+    killed = make_config(steps=2, ema_decay=0.5, out=make_config().out / "killed")
+    Trainer(killed).fit(dataset_dir)
+    resumed = Trainer(make_config(steps=5, ema_decay=0.5, out=killed.out, resume=True))
+    policy_resumed = resumed.fit(dataset_dir)
+    for key, value in policy.model.state_dict().items():
+        assert torch.equal(value, policy_resumed.model.state_dict()[key]), key
+    with pytest.raises(ConfigError, match=r"ema_decay=1\.0"):
+        make_config(ema_decay=1.0)
+    with pytest.raises(ConfigError, match="weights='best'"):
+        load_policy(straight.out, weights="best")  # type: ignore[arg-type]
+
+
 @pytest.mark.parametrize(
     ("regime", "terms", "modes"),
     [
