@@ -44,10 +44,11 @@ from matplotlib.figure import Figure
 
 from morphgym import TASKS, Morphology
 from optimize import experiments as X
+from optimize.dagger import DaggerConfig, dagger, dagger_cost
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, wilson_interval
 from optimize.run import StageTimer, collect_stage, perturb_stage_name, perturbed_tasks
 from optimize.run_config import CollectSettings, RunConfig
-from prism import AugmentConfig, ModelConfig, PRISMConfig, PrismDataset
+from prism import AugmentConfig, ModelConfig, PRISMConfig, PrismDataset, load_policy
 
 NAME = "onboard_manip"
 MANIPULATION = TASKS[1:]
@@ -62,6 +63,7 @@ class Scale:
     batch_size: int
     image_size: int
     eval_episodes: int  # per task, human design
+    dagger_episodes: int = 128  # rollouts per task of a DAgger round (the *-dagger arm)
 
 
 def _experiment_d(name: str) -> Scale:
@@ -77,7 +79,9 @@ def _experiment_d(name: str) -> Scale:
 
 
 SCALES = {
-    "tiny": Scale(episodes=3, steps=20, batch_size=16, image_size=32, eval_episodes=2),
+    "tiny": Scale(
+        episodes=3, steps=20, batch_size=16, image_size=32, eval_episodes=2, dagger_episodes=2
+    ),
     "small": _experiment_d("small"),
     "medium": _experiment_d("medium"),
 }
@@ -166,6 +170,20 @@ ARMS: dict[str, dict[str, Any]] = {
         "ema_decay": 0.999,
     },
 }
+#: Arms that continue another arm's run (``start``, trained first when missing) on its data for
+#: the scale's ``steps`` more (a third of the ``-3x`` arms'): one DAgger round on pick, place and
+#: close (π_R drives, β = 0.3 expert steps, every visited state labelled by the expert, the
+#: scale's ``dagger_episodes`` rollouts a task; optimize.dagger), and its control, the same
+#: fine-tuning on the expert data alone, so that what DAgger adds is not the extra steps.
+DERIVED: dict[str, dict[str, Any]] = {
+    "perturb-all-target-3x-ema-dagger": {
+        "start": "perturb-all-target-3x-ema",
+        "dagger": {"rounds": 1, "beta": 0.3, "max_steps": 150},
+    },
+    "perturb-all-target-3x-ema-finetune": {"start": "perturb-all-target-3x-ema"},
+}
+for _name, _fields in DERIVED.items():  # the start's data and training fields, then its own
+    ARMS[_name] = ARMS[_fields["start"]] | _fields
 #: The configuration the project runs (magic run's quick preset on these four tasks).
 DEFAULT_ARM = "perturb-all-target-3x"
 
@@ -252,6 +270,39 @@ def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
     )
 
 
+def trained(
+    arm: str, seed: int, root: Path, scale: Scale, folders: list[Path], workers: int
+) -> tuple[PRISMConfig, float]:
+    """The arm's run for ``seed`` in ``root/<arm>-s<seed>``, trained or resumed on ``folders``
+    (a derived arm's after its start's run): its config and its training wall [s] (a DAgger
+    round's rollouts included; a derived arm's start not)."""
+    fields = ARMS[arm]
+    out = root / f"{arm}-s{seed}"
+    # images held in memory: at these sizes reading them from HDF5 halves the speed
+    dataset = functools.partial(PrismDataset, folders, cache_images=True)
+    if "start" not in fields:
+        cfg = arm_config(arm, scale, seed, out)
+        return cfg, X.train_or_resume(cfg, dataset, "onboard manipulation")
+    start, _ = trained(fields["start"], seed, root, scale, folders, workers)
+    if "dagger" in fields:
+        rounds = dagger(
+            DaggerConfig(
+                policy=start.out,
+                data=tuple(folders),
+                out=out,
+                task=MANIPULATION,
+                episodes=scale.dagger_episodes,
+                steps=scale.steps,
+                workers=workers,
+                cache_images=True,
+                **fields["dagger"],
+            )
+        )
+        return load_policy(rounds[-1]).config, dagger_cost(rounds, workers)
+    cfg = dataclasses.replace(start, out=out, init=start.out, steps=scale.steps, resume=True)
+    return cfg, X.train_or_resume(cfg, dataset, "onboard manipulation")
+
+
 def scored(run: Path, task: str, mode: str, evals: EvalConfig) -> dict[str, Any]:
     """``evaluate`` of ``run`` on the human design in ``mode`` with ``evals``' episodes, kept in
     ``run/evals/`` for its checkpoint."""
@@ -285,13 +336,7 @@ def main(args: Args) -> dict[str, Any]:
     for arm in args.arms:
         folders, collect_s = data_folders(arm, root, scale, args.workers, args.insert_tol)
         for seed in args.seeds:
-            cfg = arm_config(arm, scale, seed, root / f"{arm}-s{seed}")
-            # images held in memory: at these sizes reading them from HDF5 halves the speed
-            train_s = X.train_or_resume(
-                cfg,
-                functools.partial(PrismDataset, folders, cache_images=True),
-                "onboard manipulation",
-            )
+            cfg, train_s = trained(arm, seed, root, scale, folders, args.workers)
             # an averaged run is also scored with its optimiser's weights: the same training
             for weights in ("auto", "raw") if cfg.ema_decay else ("auto",):
                 t_eval = time.perf_counter()

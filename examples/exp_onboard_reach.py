@@ -42,7 +42,7 @@ from morphgym import Morphology, side_by_side
 from morphgym.collect import CollectConfig, collect
 from morphgym.dataset import read_shard_attrs, shard_paths
 from morphgym.perturb import PerturbConfig, perturb
-from optimize.dagger import DaggerConfig, dagger
+from optimize.dagger import DaggerConfig, dagger, dagger_cost
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, wilson_interval
 from optimize.experiments import (
     cached_evaluation,
@@ -218,13 +218,7 @@ def dagger_rounds(arm: str, start: Path, data: Path, workers: int) -> tuple[Path
         policy=start, data=(data,), out=start / "dagger", workers=workers, **ARMS[arm]["dagger"]
     )
     policies = dagger(cfg)
-    cost = 0.0
-    for policy in policies:
-        units = shard_paths(policy.parent / "data")
-        cost += sum(read_shard_attrs(u)["wall_s"] for u in units) / workers
-        records = [json.loads(x) for x in (policy / "metrics.jsonl").read_text().splitlines()]
-        cost += max(r.get("time_s", 0.0) for r in records)
-    return policies[-1], cost
+    return policies[-1], dagger_cost(policies, workers)
 
 
 def scored(run: Path, design: Morphology, mode: str, evals: EvalConfig) -> dict[str, Any]:

@@ -43,9 +43,15 @@ class DaggerConfig:
     out: Annotated[Path, tyro.conf.arg(help="DAgger folder: round-<r>/data, round-<r>/policy")] = (
         Path("runs/dagger")
     )
-    task: Annotated[str, tyro.conf.arg(help="reach, pick, place or close")] = "reach"
+    task: Annotated[
+        tuple[str, ...],
+        tyro.conf.arg(
+            help="the task(s) rolled out: reach, pick, place or close; several for a "
+            "multi-task policy, each with --episodes rollouts a round"
+        ),
+    ] = ("reach",)
     rounds: Annotated[int, tyro.conf.arg(help="DAgger rounds")] = 2
-    episodes: Annotated[int, tyro.conf.arg(help="rollouts per round")] = 200
+    episodes: Annotated[int, tyro.conf.arg(help="rollouts per round (per task)")] = 200
     beta: Annotated[
         float, tyro.conf.arg(help="chance per step that the expert's action is executed")
     ] = 0.3
@@ -60,6 +66,9 @@ class DaggerConfig:
     seed: Annotated[int, tyro.conf.arg(help="rollout seed of round 1, episode 0")] = ROLLOUT_SEED
     workers: Annotated[int, tyro.conf.arg(help="rollout processes")] = 2
     unit_size: Annotated[int, tyro.conf.arg(help="rollouts per shard")] = 8
+    cache_images: Annotated[
+        bool, tyro.conf.arg(help="hold the training images in memory (faster; needs the RAM)")
+    ] = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "policy", Path(self.policy))
@@ -70,8 +79,13 @@ class DaggerConfig:
                 raise DaggerError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not 0.0 <= self.beta <= 1.0:
             raise DaggerError(f"beta must lie in [0, 1], got {self.beta}")
-        if self.task not in ("reach", "pick", "place", "close"):
-            raise DaggerError(f"task {self.task!r} is not one of reach, pick, place, close")
+        if isinstance(self.task, str):  # one task, as before several were allowed
+            object.__setattr__(self, "task", (self.task,))
+        unknown = [t for t in self.task if t not in ("reach", "pick", "place", "close")]
+        if unknown or not self.task or len(set(self.task)) < len(self.task):
+            raise DaggerError(
+                f"task {self.task!r}: give distinct tasks of reach, pick, place, close"
+            )
         if self.mode not in ("onboard", "privileged"):
             raise DaggerError(f"mode {self.mode!r} is not 'onboard' or 'privileged'")
         if not (self.policy / "checkpoint.pt").exists() and not self.policy.is_file():
@@ -142,39 +156,53 @@ def _rollout_unit(
     return stats
 
 
-def rollouts(cfg: DaggerConfig, r: int, policy: Path, image_size: int) -> Path:
-    """Round ``r``'s rollout shards (the missing units only); returns their folder."""
+def rollout_folders(cfg: DaggerConfig, r: int) -> list[Path]:
+    """Round ``r``'s rollout folders: ``round-r/data`` for one task, ``round-r/data/<task>`` each
+    for several (a dataset folder holds one task's shards)."""
+    folder = cfg.out / f"round-{r}" / "data"
+    return [folder] if len(cfg.task) == 1 else [folder / task for task in cfg.task]
+
+
+def rollouts(cfg: DaggerConfig, r: int, policy: Path, image_size: int) -> list[Path]:
+    """Round ``r``'s rollout shards (the missing units only), ``cfg.episodes`` per task; returns
+    their folders (`rollout_folders`)."""
     from morphgym.dataset import shard_name
 
-    folder = cfg.out / f"round-{r}" / "data"
-    folder.mkdir(parents=True, exist_ok=True)
-    for tmp in folder.glob("*.tmp"):
-        tmp.unlink()
+    folders = rollout_folders(cfg, r)
     first = cfg.round_seed(r)
     units = -(-cfg.episodes // cfg.unit_size)
     todo = []
-    for unit in range(units):
-        seeds = list(
-            range(
-                first + unit * cfg.unit_size, first + min((unit + 1) * cfg.unit_size, cfg.episodes)
-            )
-        )
-        if not (folder / shard_name(unit)).exists():
-            todo.append((unit, seeds))
-    args = (str(policy), cfg.mode, cfg.task, image_size)
-    bar = tqdm(total=units, initial=units - len(todo), desc=f"dagger round {r}", unit="shard")
+    for task, folder in zip(cfg.task, folders, strict=True):
+        folder.mkdir(parents=True, exist_ok=True)
+        for tmp in folder.glob("*.tmp"):
+            tmp.unlink()
+        for unit in range(units):
+            end = first + min((unit + 1) * cfg.unit_size, cfg.episodes)
+            seeds = list(range(first + unit * cfg.unit_size, end))
+            if not (folder / shard_name(unit)).exists():
+                todo.append((task, seeds, folder / shard_name(unit)))
+    total = units * len(folders)
+    bar = tqdm(total=total, initial=total - len(todo), desc=f"dagger round {r}", unit="shard")
     with cf.ProcessPoolExecutor(cfg.workers, mp_context=mp.get_context("spawn")) as pool:
         futures = [
             pool.submit(
-                _rollout_unit, *args, seeds, cfg.beta, cfg.max_steps, str(folder / shard_name(u))
+                _rollout_unit,
+                str(policy),
+                cfg.mode,
+                task,
+                image_size,
+                seeds,
+                cfg.beta,
+                cfg.max_steps,
+                str(path),
             )
-            for u, seeds in todo
+            for task, seeds, path in todo
         ]
         for future in cf.as_completed(futures):
             future.result()
             bar.update(1)
     bar.close()
-    return folder
+    return folders
 
 
 # ------------------------------------------------------------------------------ the rounds
@@ -187,12 +215,13 @@ def dagger(cfg: DaggerConfig) -> list[Path]:
     image_size = start.model.normalizer.stats.image_size
     folders, policies, previous = [], [], cfg.policy
     for r in range(1, cfg.rounds + 1):
-        folders.append(rollouts(cfg, r, previous, image_size))
+        folders += rollouts(cfg, r, previous, image_size)
         out = cfg.out / f"round-{r}" / "policy"
         train_cfg = dataclasses.replace(base, out=out, init=previous if cfg.finetune else None)
         done = (out / "checkpoint.pt").exists() and load_policy(out).step >= cfg.steps
         if not done:
-            Trainer(train_cfg).fit(PrismDataset([*cfg.data, *folders]))
+            union = PrismDataset([*cfg.data, *folders], cache_images=cfg.cache_images)
+            Trainer(train_cfg).fit(union)
         (cfg.out / "dagger.json").write_text(
             json.dumps(
                 {"config": {k: str(v) for k, v in dataclasses.asdict(cfg).items()}, "rounds": r},
@@ -203,6 +232,28 @@ def dagger(cfg: DaggerConfig) -> list[Path]:
         previous = out
         print(f"dagger: round {r} policy in {out}", file=sys.stderr)
     return policies
+
+
+def dagger_cost(policies: list[Path], workers: int) -> float:
+    """What the rounds of ``policies`` (``dagger``'s return) cost [s], as recorded on disk: each
+    round's rollout units' wall shared among ``workers``, plus its training time."""
+    from morphgym.dataset import read_shard_attrs, shard_paths
+
+    cost = 0.0
+    for policy in policies:
+        units = [
+            u for folder in _round_folders(policy.parent / "data") for u in shard_paths(folder)
+        ]
+        cost += sum(read_shard_attrs(u)["wall_s"] for u in units) / workers
+        records = [json.loads(x) for x in (policy / "metrics.jsonl").read_text().splitlines()]
+        cost += max(r.get("time_s", 0.0) for r in records)
+    return cost
+
+
+def _round_folders(data: Path) -> list[Path]:
+    """A round's rollout folders: ``data`` itself, or its task subfolders (several tasks)."""
+    subfolders = sorted(d for d in data.iterdir() if d.is_dir())
+    return subfolders or [data]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -4,8 +4,9 @@ import h5py
 import numpy as np
 import pytest
 
+from morphgym import ENV_IDS
 from morphgym.collect import CollectConfig, collect
-from optimize.dagger import DaggerConfig, DaggerError, dagger
+from optimize.dagger import DaggerConfig, DaggerError, dagger, dagger_cost, rollout_folders
 from optimize.evaluate import evaluate
 from prism import PRISMConfig, PrismDataset, Trainer, load_policy
 
@@ -49,6 +50,27 @@ def test_round_relabels_every_visited_state_and_trains_on_the_union(expert_run):
     assert len(evaluate(str(policy), None, "reach", episodes=1, image_size=24).successes) == 1
 
 
+def test_several_tasks_roll_out_into_a_folder_each(expert_run):
+    """A multi-task round rolls out --episodes per task, each task's shards in their own folder,
+    and trains on the union; its cost is read back from the shards and the metrics."""
+    root, data = expert_run
+    cfg = DaggerConfig(
+        policy=root / "run", data=(data,), out=root / "dg-multi", rounds=1, episodes=1,
+        task=("reach", "pick"), beta=0.0, max_steps=3, steps=2, workers=1,
+    )  # fmt: skip
+    [policy] = dagger(cfg)
+    union = PrismDataset([data, *rollout_folders(cfg, 1)], load_images=False)
+    assert union.num_episodes == 3 + 2
+    for task in ("reach", "pick"):
+        [shard] = sorted((root / "dg-multi" / "round-1" / "data" / task).glob("*.hdf5"))
+        with h5py.File(shard, "r") as f:
+            assert f.attrs["env_id"] == ENV_IDS[task] and f["data/demo_0"].attrs["task"] == task
+            assert len(f["data/demo_0/actions"]) == 3
+    assert load_policy(policy).step == 2
+    assert 0 < dagger_cost([policy], workers=1) < 600
+    assert DaggerConfig(policy=root / "run", data=(data,), task="pick").task == ("pick",)
+
+
 def test_bad_settings_name_the_value(expert_run, tmp_path):
     """A missing policy, a beta outside [0, 1] or no data is a DaggerError that names it."""
     root, data = expert_run
@@ -58,6 +80,8 @@ def test_bad_settings_name_the_value(expert_run, tmp_path):
         DaggerConfig(policy=root / "run", data=(data,), beta=1.5)
     with pytest.raises(DaggerError, match="missing"):
         DaggerConfig(policy=root / "run", data=(tmp_path / "none",))
+    with pytest.raises(DaggerError, match="lift"):
+        DaggerConfig(policy=root / "run", data=(data,), task=("pick", "lift"))
 
 
 def test_target_rotation_policy_runs_as_turns(expert_run):
