@@ -12,6 +12,10 @@ contact, morphgym.perturb) and more optimiser steps. ``--seeds 0 1`` adds traini
 ``DEFAULT_ARM`` (``perturb-all-target-3x``) got π_R 0.16, 0.29 and 0.16 pooled over pick, place and
 close on training seeds 0, 1 and 2 (docs/results.md, "Perturbed frames on the manipulation tasks").
 ``--insert-tol 0.03`` collects place with the expert's early release (π_P places; π_R lower).
+An arm with ``ema_decay`` is scored twice, with its moving average and with its optimiser weights
+(row ``<arm>@raw``, the same training). The ``DERIVED`` arms continue another arm's run: a DAgger
+round on pick, place and close (``*-dagger``), and the same fine-tuning on the expert data alone
+(``*-finetune``, its control).
 
 Time here (2 cores, measured 2026-12-17): ``small`` collects 4 × 300 demonstrations in ~8.5 min
 (once; the perturbed frames ~0.5 min a task more), trains 6000 steps in ~7 min an arm (``*-3x``:
@@ -176,9 +180,17 @@ ARMS: dict[str, dict[str, Any]] = {
 #: scale's ``dagger_episodes`` rollouts a task; optimize.dagger), and its control, the same
 #: fine-tuning on the expert data alone, so that what DAgger adds is not the extra steps.
 DERIVED: dict[str, dict[str, Any]] = {
+    # labelled by the expert's plan as it runs when collecting: timeouts move it on, so a hand
+    # π_R left far from the cube is told to close its fingers (22 % of pick's rollout frames
+    # more than 5 cm from the cube, none of the demonstrations')
     "perturb-all-target-3x-ema-dagger": {
         "start": "perturb-all-target-3x-ema",
-        "dagger": {"rounds": 1, "beta": 0.3, "max_steps": 150},
+        "dagger": {"rounds": 1, "beta": 0.3, "max_steps": 150, "labels": "expert"},
+    },
+    # labelled by the patient expert: no timeouts; pick's plan follows the cube
+    "perturb-all-target-3x-ema-dagger-patient": {
+        "start": "perturb-all-target-3x-ema",
+        "dagger": {"rounds": 1, "beta": 0.3, "max_steps": 150, "labels": "patient"},
     },
     "perturb-all-target-3x-ema-finetune": {"start": "perturb-all-target-3x-ema"},
 }

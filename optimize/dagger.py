@@ -2,11 +2,13 @@
 
 Round r rolls out the policy of round r − 1 (round 0: ``--policy``) on random designs, executes the
 expert's action instead with probability ``beta`` per step, labels *every* visited state with the
-expert's action, and writes the rollouts as shards of ``source = "policy+expert-labels"``
-(docs/dataset.md). It then trains on the union of the expert data and every round so far, starting
-from the previous policy's weights (``--finetune``, default) or from scratch. Each round lives in
-``<out>/round-<r>/`` (``data/`` and ``policy/``): rollout units are atomic shards and training
-resumes, so a rerun after a kill picks up where it stopped.
+expert's action (a *patient* expert by default: no timeout moves its plan on, and pick's plan
+follows the cube; ``--labels expert`` labels with the plan as it runs when it collects), and
+writes the rollouts as shards of ``source = "policy+expert-labels"`` (docs/dataset.md). It then
+trains on the union of the expert data and every round so far, starting from the previous policy's
+weights (``--finetune``, default) or from scratch. Each round lives in ``<out>/round-<r>/``
+(``data/`` and ``policy/``): rollout units are atomic shards and training resumes, so a rerun after
+a kill picks up where it stopped.
 """
 
 from __future__ import annotations
@@ -66,6 +68,14 @@ class DaggerConfig:
     seed: Annotated[int, tyro.conf.arg(help="rollout seed of round 1, episode 0")] = ROLLOUT_SEED
     workers: Annotated[int, tyro.conf.arg(help="rollout processes")] = 2
     unit_size: Annotated[int, tyro.conf.arg(help="rollouts per shard")] = 8
+    labels: Annotated[
+        str,
+        tyro.conf.arg(
+            help="patient: the expert labels without timeouts and follows the task's state "
+            "(pick: the cube where it lies, a lost grasp approached again); expert: its own "
+            "plan as when it collects, timeouts moving it on"
+        ),
+    ] = "patient"
     cache_images: Annotated[
         bool, tyro.conf.arg(help="hold the training images in memory (faster; needs the RAM)")
     ] = False
@@ -86,6 +96,8 @@ class DaggerConfig:
             raise DaggerError(
                 f"task {self.task!r}: give distinct tasks of reach, pick, place, close"
             )
+        if self.labels not in ("patient", "expert"):
+            raise DaggerError(f"labels {self.labels!r} is not 'patient' or 'expert'")
         if self.mode not in ("onboard", "privileged"):
             raise DaggerError(f"mode {self.mode!r} is not 'onboard' or 'privileged'")
         if not (self.policy / "checkpoint.pt").exists() and not self.policy.is_file():
@@ -112,6 +124,7 @@ def _rollout_unit(
     beta: float,
     max_steps: int,
     path: str,
+    labels: str = "patient",
 ) -> dict[str, Any]:
     """Rolls out ``seeds`` with ``policy`` (expert mixed in) and writes one shard at ``path``."""
     import gymnasium as gym
@@ -128,6 +141,7 @@ def _rollout_unit(
         env = gym.make(morphgym.ENV_IDS[task], morph="random", image_size=image_size)
         _WORKER.update(key=key, env=env, expert=morphgym.make_expert(env), pol=load_policy(policy))
     env, expert, pol = _WORKER["env"], _WORKER["expert"], _WORKER["pol"]
+    expert.patient = labels == "patient"
     episodes, successes, t0 = [], 0, time.perf_counter()
     for seed in seeds:
         obs, info = env.reset(seed=seed)
@@ -195,6 +209,7 @@ def rollouts(cfg: DaggerConfig, r: int, policy: Path, image_size: int) -> list[P
                 cfg.beta,
                 cfg.max_steps,
                 str(path),
+                cfg.labels,
             )
             for task, seeds, path in todo
         ]

@@ -72,6 +72,10 @@ class Expert(abc.ABC):
     ``act(obs)`` each step."""
 
     rotation_speed = 0.15  # largest rotation per step [rad]
+    # A patient expert (DAgger's labeller) never gives up on a waypoint: no timeout moves its
+    # plan on, so the label keeps pointing at the waypoint the state has not reached (a policy
+    # that drives may never reach it), and `follow` keeps the plan on the task's current state.
+    patient = False
     # With "slerp", the turn per step is at least this share of the largest one, so that a pose
     # reached in position still turns (and a short approach does not turn at a crawl).
     slerp_floor = 0.2
@@ -101,6 +105,8 @@ class Expert(abc.ABC):
     # ------------------------------------------------------------------ acting
     def act(self, obs: dict[str, Any] | None = None) -> np.ndarray:
         """The next action (8,) float32 in the env's format."""
+        if self.patient:
+            self.follow()
         wp = self.plan[min(self._k, len(self.plan) - 1)]
         reached = self.reached(wp)
         if self._k < len(self.plan):
@@ -108,7 +114,12 @@ class Expert(abc.ABC):
             self._held = self._held + 1 if reached else self._held
             if reached and self._held > wp.hold:
                 self._advance()
-            elif self._held == 0 and self._steps_on > wp.timeout and self.result.failure is None:
+            elif (
+                not self.patient
+                and self._held == 0
+                and self._steps_on > wp.timeout
+                and self.result.failure is None
+            ):
                 self.result.failure = self._classify(wp)
                 self.result.failed_waypoint = wp.name
                 self._advance()
@@ -154,6 +165,10 @@ class Expert(abc.ABC):
             max_turn = min(self.rotation_speed, share * angle)
         rot = shorten_rotation(rot, max_turn)
         return np.concatenate([delta, rot, [wp.finger]]).astype(np.float32)
+
+    def follow(self) -> None:  # noqa: B027 - an optional hook, empty by default
+        """Patient only, before each action: bring the plan up to the task's current state (pick:
+        the cube where it lies now, and a lost grasp approached again)."""
 
     def check_grasp(self) -> None:  # noqa: B027 - an optional hook, empty by default
         """Hook for grasping experts: flag a dropped object."""

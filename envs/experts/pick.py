@@ -39,6 +39,12 @@ class PickExpert(Expert):
             ),
         ]
 
+    def follow(self) -> None:
+        if self._k <= 1:  # before the grasp the cube may have been pushed: aim where it lies
+            self.plan = self.make_plan()
+        elif self._k >= 3 and not self.env.scene.finger_contact(self.env.data):
+            self.reset()  # lifting without the cube: open, approach it again where it lies
+
     def check_grasp(self) -> None:
         lifting = self._k >= 3
         if (

@@ -67,3 +67,37 @@ def test_slerp_schedule_spreads_the_turn_along_the_approach():
     assert turns["slerp"].max() <= 0.15 + 1e-6
     with pytest.raises(ValueError, match="'spin'"):
         make_expert(env, rotation_schedule="spin")
+
+
+def test_patient_expert_keeps_to_the_state():
+    """DAgger's labeller: no timeout moves the patient expert's plan on while the hand stands
+    still, where the collecting expert gives the approach up after 60 steps; its pick plan aims
+    at the cube where it lies now; and it succeeds on its own as the collecting expert does."""
+    env = gym.make("MorphPick-v0", image_size=32)
+    u = env.unwrapped
+    hold = np.array([0, 0, 0, 1, 0, 0, 0, 1], dtype=np.float32)  # no move, no turn, open
+    plans = {}
+    for patient in (False, True):
+        expert = make_expert(env)
+        expert.patient = patient
+        obs, info = env.reset(seed=0)
+        expert.reset(obs, info)
+        for _ in range(70):
+            label = expert.act(obs)
+            obs, *_ = env.step(hold)
+        plans[patient] = (expert._k, expert.result.failure, label)
+    assert plans[False][:2] == (1, "timeout")  # on to the descent, the approach abandoned
+    assert plans[True][:2] == (0, None)  # still the approach
+    # the cube pushed 5 cm: the patient plan's approach point moves with it
+    u.data.qpos[u.scene.object_qpos] += 0.05
+    u.forward()
+    expert.act(obs)
+    cube = u.scene.object_pose(u.data)[:3]
+    np.testing.assert_allclose(expert.plan[0].pos[:2], cube[:2], atol=1e-9)
+    expert._k = 3  # lifting, with no cube between the fingers: approach it again, open
+    assert expert.act(obs)[7] == 1.0 and expert._k == 0
+    expert = make_expert(env)
+    expert.patient = True
+    for seed in range(3):
+        info, _ = run_episode(env, expert, seed)
+        assert info["is_success"], (seed, expert.result)
