@@ -173,6 +173,15 @@ ARMS: dict[str, dict[str, Any]] = {
         "steps_factor": 3,
         "ema_decay": 0.999,
     },
+    # the default arm with Adam's rate falling along a half cosine to 0 over the 18 000 steps:
+    # like the average, against the noise of the last steps, but by taking smaller ones
+    "perturb-all-target-3x-cosine": {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": TASKS,
+        "steps_factor": 3,
+        "lr_schedule": "cosine",
+    },
 }
 #: Arms that continue another arm's run (``start``, trained first when missing) on its data for
 #: the scale's ``steps`` more (a third of the ``-3x`` arms'): one DAgger round on pick, place and
@@ -274,6 +283,7 @@ def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
         batch_size=scale.batch_size,
         seed=seed,
         ema_decay=fields.get("ema_decay", 0.0),
+        lr_schedule=fields.get("lr_schedule", "constant"),
         rotation_action=fields.get("rotation_action", "delta"),
         model=ModelConfig(**fields.get("model", {})),
         augment=AugmentConfig(**fields.get("augment", {})),

@@ -22,6 +22,7 @@ AlignLossName = Literal["huber", "mse"]
 StopGradient = Literal["none", "onboard", "privileged"]
 AlignReduction = Literal["mean", "sum"]
 RotationAction = Literal["delta", "target"]
+LRSchedule = Literal["constant", "cosine"]
 
 _DEVICE = re.compile(r"^(auto|cpu|mps|cuda(:\d+)?)$")
 
@@ -144,6 +145,10 @@ class PRISMConfig:
     """Samples per step."""
     lr: float = 3e-4
     """Adam learning rate (paper: 3e-4)."""
+    lr_schedule: LRSchedule = "constant"
+    """`constant` (the paper) or `cosine`: the rate falls from `lr` to 0 along a half cosine over
+    the run's `steps` (Loshchilov & Hutter 2017), so the last steps move the weights little. The
+    rate is a function of the step, so a resumed run follows the same curve. Beyond the paper."""
     ema_decay: float = 0.0
     """Decay of an exponential moving average of the weights (Polyak averaging), e.g. 0.999; 0 =
     none (the paper). With it the checkpoint keeps the averaged weights beside the optimiser's, and
@@ -219,6 +224,7 @@ class PRISMConfig:
         _check_choice("stop_gradient", self.stop_gradient, StopGradient)
         _check_choice("align_reduction", self.align_reduction, AlignReduction)
         _check_choice("rotation_action", self.rotation_action, RotationAction)
+        _check_choice("lr_schedule", self.lr_schedule, LRSchedule)
         if not _DEVICE.match(str(self.device)):
             raise ConfigError(
                 f"device={self.device!r} is not one of 'auto', 'cpu', 'cuda', 'cuda:N', 'mps'"

@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
+import math
 import os
 import sys
 import time
@@ -56,6 +57,14 @@ def averaged_copy(model: MagicModel) -> MagicModel:
     average.requires_grad_(False)
     average.eval()
     return average
+
+
+def learning_rate(cfg: PRISMConfig, step: int) -> float:
+    """Adam's rate at `step` (1-based) of a run of `cfg.steps`: `cfg.lr`, or under the cosine
+    schedule lr · (1 + cos(π (step − 1) / steps)) / 2, from `lr` at the first step towards 0."""
+    if cfg.lr_schedule == "constant":
+        return cfg.lr
+    return cfg.lr * 0.5 * (1.0 + math.cos(math.pi * (step - 1) / cfg.steps))
 
 
 def ema_decay(decay: float, step: int) -> float:
@@ -284,6 +293,8 @@ class Trainer:
             loss = self._total(terms, stage)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
+            for group in optimizer.param_groups:
+                group["lr"] = learning_rate(cfg, step)
             optimizer.step()
             if ema is not None:
                 update_average(ema, model, ema_decay(cfg.ema_decay, step))

@@ -119,6 +119,9 @@ def test_manipulation_arms_and_scales():
     assert (joints.model.onboard_state, base.model.onboard_state) == (("joints",), ())
     ema = module.arm_config("perturb-all-target-3x-ema", scale, 0, Path("x"))
     assert (ema.ema_decay, base.ema_decay) == (0.999, 0.0) and ema.steps == base.steps
+    cosine = module.arm_config("perturb-all-target-3x-cosine", scale, 0, Path("x"))
+    assert (cosine.lr_schedule, base.lr_schedule) == ("cosine", "constant")
+    assert cosine.steps == base.steps and cosine.ema_decay == 0.0
     assert keypoint.steps == base.steps == 3 * scale.steps
     same = ("perturb_frames", "perturb_tasks", "perturb_labels")  # what chooses the data
     for arm in (
@@ -127,6 +130,7 @@ def test_manipulation_arms_and_scales():
         "perturb-all-target-3x-film",
         "perturb-all-target-3x-shift",
         "perturb-all-target-3x-joints",
+        "perturb-all-target-3x-cosine",
     ):
         assert {k: module.ARMS[arm].get(k) for k in same} == {
             k: module.ARMS[module.DEFAULT_ARM].get(k) for k in same

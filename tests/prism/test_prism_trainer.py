@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -24,6 +25,7 @@ from prism import (
     Trainer,
     load_policy,
 )
+from prism.trainer import learning_rate
 
 MakeConfig = Callable[..., PRISMConfig]
 
@@ -134,6 +136,38 @@ def test_moving_average_of_the_weights(dataset_dir: Path, make_config: MakeConfi
         make_config(ema_decay=1.0)
     with pytest.raises(ConfigError, match="weights='best'"):
         load_policy(straight.out, weights="best")  # type: ignore[arg-type]
+
+
+def test_cosine_learning_rate(dataset_dir: Path, make_config: MakeConfig) -> None:
+    """The cosine schedule starts at lr, halves it midway and ends near 0; Adam takes the rate of
+    each step (a run of a tiny rate moves the weights less than one of the full rate), and a
+    resumed run follows the same curve to the bit."""
+    cfg = make_config(steps=10, lr=1e-3, lr_schedule="cosine")
+    rates = [learning_rate(cfg, step) for step in range(1, 11)]
+    assert rates[0] == 1e-3 and rates[5] == pytest.approx(5e-4) and 0 < rates[-1] < 1e-4
+    assert all(a > b for a, b in itertools.pairwise(rates))
+    assert learning_rate(make_config(lr=1e-3), 4) == 1e-3
+
+    straight = make_config(steps=5, lr_schedule="cosine", out=make_config().out / "straight")
+    policy = Trainer(straight).fit(dataset_dir)
+    constant = Trainer(make_config(steps=5, out=make_config().out / "constant")).fit(dataset_dir)
+    obs = random_observation(batch=3)
+    assert not np.allclose(policy.act(obs, mode="onboard"), constant.act(obs, mode="onboard"))
+
+    def kill(policy: Policy, step: int) -> dict[str, float]:
+        raise KeyboardInterrupt  # killed at step 3, after the checkpoint of step 2
+
+    killed = make_config(
+        steps=5, lr_schedule="cosine", checkpoint_every=2, out=make_config().out / "killed"
+    )
+    with pytest.raises(KeyboardInterrupt):
+        Trainer(killed).fit(dataset_dir, eval_fn=kill, eval_every=3)
+    resumed = make_config(steps=5, lr_schedule="cosine", out=killed.out, resume=True)
+    policy_resumed = Trainer(resumed).fit(dataset_dir)
+    for key, value in policy.model.state_dict().items():
+        assert torch.equal(value, policy_resumed.model.state_dict()[key]), key
+    with pytest.raises(ConfigError, match="lr_schedule='linear'"):
+        make_config(lr_schedule="linear")
 
 
 @pytest.mark.parametrize(
