@@ -93,7 +93,8 @@ def augment_images(
     cutout, dropout = occlusion_masks(
         images.shape[0], images.shape[-1], cfg, generator, images.device
     )
-    images = shift_images(images, cfg.shift, generator)
+    shifted = shift_images(images, cfg.shift, generator)
     if cfg.prob == 0.0:
-        return images
-    return images.clone().masked_fill_(cutout, CUTOUT_FILL).masked_fill_(dropout, DROPOUT_FILL)
+        return shifted
+    out = shifted if cfg.shift else images.clone()  # a shift already made a new tensor
+    return out.masked_fill_(cutout, CUTOUT_FILL).masked_fill_(dropout, DROPOUT_FILL)

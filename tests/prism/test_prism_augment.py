@@ -106,6 +106,19 @@ def test_shift_zero_draws_the_occlusion_it_drew_before() -> None:
     assert not torch.equal(only_shift, x) and not bool((only_shift == CUTOUT_FILL).any())
 
 
+def test_shift_and_occlusion_leave_the_input_alone() -> None:
+    """With both, the output is the shifted image occluded by the masks drawn first, and the
+    caller's batch is not written to (the occlusion fills the shift's own copy)."""
+    cfg = AugmentConfig(prob=1.0, shift=2)
+    x = torch.rand(8, 3, 20, 20)
+    before = x.clone()
+    out = augment_images(x, cfg, torch.Generator().manual_seed(4))
+    generator = torch.Generator().manual_seed(4)
+    cutout, dropout = occlusion_masks(8, 20, cfg, generator, x.device)
+    expected = shift_images(x, 2, generator).masked_fill_(cutout, CUTOUT_FILL)
+    assert torch.equal(out, expected.masked_fill_(dropout, 0.0)) and torch.equal(x, before)
+
+
 def test_bad_shift_is_named() -> None:
     """A negative or fractional shift names the value."""
     for bad in (-1, 2.5):
