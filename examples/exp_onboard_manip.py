@@ -182,6 +182,15 @@ ARMS: dict[str, dict[str, Any]] = {
         "steps_factor": 3,
         "lr_schedule": "cosine",
     },
+    # the averaged arm trained straight for 24 000 steps: as long as the averaged arm and its
+    # 6000-step continuation together, without the continuation's restart of Adam
+    "perturb-all-target-4x-ema": {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": TASKS,
+        "steps_factor": 4,
+        "ema_decay": 0.999,
+    },
 }
 #: Arms that continue another arm's run (``start``, trained first when missing) on its data for
 #: the scale's ``steps`` more (a third of the ``-3x`` arms'): one DAgger round on pick, place and
