@@ -182,6 +182,15 @@ ARMS: dict[str, dict[str, Any]] = {
         "steps_factor": 3,
         "lr_schedule": "cosine",
     },
+    # the default arm with AdamW's decoupled weight decay 0.1: the cosine arm fit its training
+    # data better (lower loss) and did worse in closed loop, as over-fitting would
+    "perturb-all-target-3x-wd": {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": TASKS,
+        "steps_factor": 3,
+        "weight_decay": 0.1,
+    },
     # the averaged arm trained straight for 24 000 steps: as long as the averaged arm and its
     # 6000-step continuation together, without the continuation's restart of Adam
     "perturb-all-target-4x-ema": {
@@ -293,6 +302,7 @@ def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
         seed=seed,
         ema_decay=fields.get("ema_decay", 0.0),
         lr_schedule=fields.get("lr_schedule", "constant"),
+        weight_decay=fields.get("weight_decay", 0.0),
         rotation_action=fields.get("rotation_action", "delta"),
         model=ModelConfig(**fields.get("model", {})),
         augment=AugmentConfig(**fields.get("augment", {})),

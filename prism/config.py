@@ -149,6 +149,11 @@ class PRISMConfig:
     """`constant` (the paper) or `cosine`: the rate falls from `lr` to 0 along a half cosine over
     the run's `steps` (Loshchilov & Hutter 2017), so the last steps move the weights little. The
     rate is a function of the step, so a resumed run follows the same curve. Beyond the paper."""
+    weight_decay: float = 0.0
+    """Decoupled weight decay (AdamW, Loshchilov & Hutter 2019): each step shrinks every weight by
+    lr · weight_decay, e.g. 0.1; 0 = plain Adam (the paper). Against over-fitting: on held-out
+    episodes encoder R places the hand 2–3.5× worse than on its training frames. Beyond the
+    paper."""
     ema_decay: float = 0.0
     """Decay of an exponential moving average of the weights (Polyak averaging), e.g. 0.999; 0 =
     none (the paper). With it the checkpoint keeps the averaged weights beside the optimiser's, and
@@ -238,6 +243,7 @@ class PRISMConfig:
             if not isinstance(value, int) or value < 0:
                 raise ConfigError(f"{name}={value!r} must be an integer >= 0")
         _check_positive("lr", self.lr)
+        _check_positive("weight_decay", self.weight_decay, allow_zero=True)
         if not 0.0 <= self.ema_decay < 1.0:
             raise ConfigError(f"ema_decay={self.ema_decay!r} must lie in [0, 1) (0 = no average)")
         _check_positive("huber_delta", self.huber_delta)

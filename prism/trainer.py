@@ -243,7 +243,11 @@ class Trainer:
 
         torch.manual_seed(cfg.seed)
         model = build_model(cfg.model, stats, self.device)
-        optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+        optimizer = (
+            torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+            if cfg.weight_decay
+            else torch.optim.Adam(model.parameters(), lr=cfg.lr)
+        )
         start = 0
         if initial:
             # a policy of an averaged run acts with its average: fine-tune from what acted

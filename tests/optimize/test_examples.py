@@ -122,6 +122,8 @@ def test_manipulation_arms_and_scales():
     cosine = module.arm_config("perturb-all-target-3x-cosine", scale, 0, Path("x"))
     assert (cosine.lr_schedule, base.lr_schedule) == ("cosine", "constant")
     assert cosine.steps == base.steps and cosine.ema_decay == 0.0
+    wd = module.arm_config("perturb-all-target-3x-wd", scale, 0, Path("x"))
+    assert (wd.weight_decay, base.weight_decay) == (0.1, 0.0) and wd.steps == base.steps
     straight = module.arm_config("perturb-all-target-4x-ema", scale, 0, Path("x"))
     assert straight.steps == 4 * scale.steps and straight.ema_decay == 0.999
     assert keypoint.steps == base.steps == 3 * scale.steps
@@ -134,6 +136,7 @@ def test_manipulation_arms_and_scales():
         "perturb-all-target-3x-joints",
         "perturb-all-target-3x-cosine",
         "perturb-all-target-4x-ema",
+        "perturb-all-target-3x-wd",
     ):
         assert {k: module.ARMS[arm].get(k) for k in same} == {
             k: module.ARMS[module.DEFAULT_ARM].get(k) for k in same

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 from collections.abc import Callable
@@ -168,6 +169,33 @@ def test_cosine_learning_rate(dataset_dir: Path, make_config: MakeConfig) -> Non
         assert torch.equal(value, policy_resumed.model.state_dict()[key]), key
     with pytest.raises(ConfigError, match="lr_schedule='linear'"):
         make_config(lr_schedule="linear")
+
+
+def test_weight_decay(dataset_dir: Path, make_config: MakeConfig) -> None:
+    """weight_decay > 0 trains with AdamW: the weights end smaller than under Adam from the same
+    start, and a run killed after its checkpoint resumes bit-identical to an uninterrupted one."""
+
+    def norm(policy: Policy) -> float:
+        return sum(float(p.detach().square().sum()) for p in policy.model.parameters())
+
+    plain = Trainer(make_config(steps=5, lr=1e-3, out=make_config().out / "adam"))
+    decayed_cfg = make_config(steps=5, lr=1e-3, weight_decay=5.0, out=make_config().out / "w")
+    decayed = Trainer(decayed_cfg).fit(dataset_dir)
+    assert norm(decayed) < 0.99 * norm(plain.fit(dataset_dir))
+
+    def kill(policy: Policy, step: int) -> dict[str, float]:
+        raise KeyboardInterrupt
+
+    killed = make_config(
+        steps=5, lr=1e-3, weight_decay=5.0, checkpoint_every=2, out=make_config().out / "k"
+    )
+    with pytest.raises(KeyboardInterrupt):
+        Trainer(killed).fit(dataset_dir, eval_fn=kill, eval_every=3)
+    resumed = Trainer(dataclasses.replace(killed, resume=True)).fit(dataset_dir)
+    for key, value in decayed.model.state_dict().items():
+        assert torch.equal(value, resumed.model.state_dict()[key]), key
+    with pytest.raises(ConfigError, match=r"weight_decay=-0\.1"):
+        make_config(weight_decay=-0.1)
 
 
 @pytest.mark.parametrize(
