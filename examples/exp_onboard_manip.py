@@ -182,8 +182,8 @@ ARMS: dict[str, dict[str, Any]] = {
         "steps_factor": 3,
         "lr_schedule": "cosine",
     },
-    # the default arm with AdamW's decoupled weight decay 0.1: the cosine arm fit its training
-    # data better (lower loss) and did worse in closed loop, as over-fitting would
+    # the default arm with AdamW's decoupled weight decay 0.1, against over-fitting: encoder R
+    # places the hand 2-3.5x worse on held-out episodes than on its training frames
     "perturb-all-target-3x-wd": {
         "rotation_action": "target",
         "perturb_frames": 32,
