@@ -256,8 +256,19 @@ class Args:
             "expert's 0.012; 0.03 made the session-10 rows: use another --runs)"
         ),
     ] = None
+    image_size: Annotated[
+        int | None,
+        tyro.conf.arg(
+            help="onboard image side [px] of the data, training and evaluation (default the "
+            "scale's: 64 at small); the data are collected at it, so use another --runs"
+        ),
+    ] = None
 
     def __post_init__(self) -> None:
+        if self.image_size is not None and not 16 <= self.image_size <= 512:
+            raise ValueError(
+                f"exp_onboard_manip: --image-size {self.image_size} must lie in 16 … 512 px"
+            )
         unknown = [a for a in self.arms if a not in ARMS]
         if unknown or not self.arms:
             raise ValueError(f"exp_onboard_manip: unknown arms {unknown}; valid: {list(ARMS)}")
@@ -364,6 +375,8 @@ def _summary(result: EvalResult) -> dict[str, Any]:
 
 def main(args: Args) -> dict[str, Any]:
     scale = SCALES[args.scale]
+    if args.image_size is not None:
+        scale = dataclasses.replace(scale, image_size=args.image_size)
     root = (args.runs or Path("runs/onboard_manip")) / args.scale
     results = (args.runs / "results") if args.runs else Path("docs/results")
     evals = EvalConfig(

@@ -67,6 +67,7 @@ def test_onboard_manipulation_experiment_writes_its_results(tmp_path):
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     command = [sys.executable, str(EXAMPLES / "exp_onboard_manip.py"), "--scale", "tiny"]
     command += ["--runs", str(tmp_path), "--arms", "perturb-32-target", "--workers", "1"]
+    command += ["--image-size", "24"]  # the tiny scale's is 32: data, training and scores follow
     first = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
     assert first.returncode == 0, first.stderr[-3000:]
     last = first.stdout.strip().splitlines()[-1]
@@ -76,6 +77,9 @@ def test_onboard_manipulation_experiment_writes_its_results(tmp_path):
     results = json.loads((tmp_path / "results" / "onboard_manip.json").read_text())
     (row,) = results["rows"]
     assert row["arm"] == "perturb-32-target" and row["config"]["rotation_action"] == "target"
+    assert results["scale"]["image_size"] == 24
+    collected = json.loads((tmp_path / "tiny" / "data" / "pick" / "collect.json").read_text())
+    assert collected["image_size"] == 24
     for task in ("reach", "pick", "place", "close"):
         assert row[task]["episodes"] == 2 and row[f"{task} π_P"]["episodes"] == 2
         assert (tmp_path / "tiny" / "data" / task / "summary.json").exists()
@@ -92,8 +96,7 @@ def test_onboard_manipulation_experiment_writes_its_results(tmp_path):
     assert again.stdout.strip().splitlines()[-1] == last
 
 
-def test_manipulation_arms_and_scales():
-    """The encoder arms train the default arm with another encoder R; medium is experiment D's."""
+def _load_manip():
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("exp_manip", EXAMPLES / "exp_onboard_manip.py")
@@ -101,6 +104,19 @@ def test_manipulation_arms_and_scales():
     module = importlib.util.module_from_spec(spec)
     sys.modules["exp_manip"] = module  # its dataclasses look their module up
     spec.loader.exec_module(module)
+    return module
+
+
+def test_manipulation_image_size_is_checked():
+    """A bad --image-size names the value and the range."""
+    module = _load_manip()
+    with pytest.raises(ValueError, match=r"--image-size 8 must lie in 16 … 512"):
+        module.Args(image_size=8)
+
+
+def test_manipulation_arms_and_scales():
+    """The encoder arms train the default arm with another encoder R; medium is experiment D's."""
+    module = _load_manip()
     from optimize.experiments import SCALES
 
     scale = module.SCALES["medium"]
