@@ -141,8 +141,8 @@ def test_moving_average_of_the_weights(dataset_dir: Path, make_config: MakeConfi
 
 def test_cosine_learning_rate(dataset_dir: Path, make_config: MakeConfig) -> None:
     """The cosine schedule starts at lr, halves it midway and ends near 0; Adam takes the rate of
-    each step (a run of a tiny rate moves the weights less than one of the full rate), and a
-    resumed run follows the same curve to the bit."""
+    each step (the run ends elsewhere than a constant-rate one), and a run killed after its
+    checkpoint resumes on the same curve to the bit."""
     cfg = make_config(steps=10, lr=1e-3, lr_schedule="cosine")
     rates = [learning_rate(cfg, step) for step in range(1, 11)]
     assert rates[0] == 1e-3 and rates[5] == pytest.approx(5e-4) and 0 < rates[-1] < 1e-4
