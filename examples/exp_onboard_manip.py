@@ -191,6 +191,15 @@ ARMS: dict[str, dict[str, Any]] = {
         "steps_factor": 3,
         "weight_decay": 0.1,
     },
+    # the default arm with 3x the perturbed frames (96 per demonstration): on reach the encoder
+    # lacked hand poses it had not seen more than steps (bench/pose_probe.py); the perturbed
+    # folders of another count need another --runs
+    "perturb96-all-target-3x": {
+        "rotation_action": "target",
+        "perturb_frames": 96,
+        "perturb_tasks": TASKS,
+        "steps_factor": 3,
+    },
     # the averaged arm trained straight for 24 000 steps: as long as the averaged arm and its
     # 6000-step continuation together, without the continuation's restart of Adam
     "perturb-all-target-4x-ema": {

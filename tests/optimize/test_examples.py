@@ -157,3 +157,10 @@ def test_manipulation_arms_and_scales():
         assert {k: module.ARMS[arm].get(k) for k in same} == {
             k: module.ARMS[module.DEFAULT_ARM].get(k) for k in same
         }
+    # 96 perturbed frames: the default arm's training on 3x its perturbed frames
+    more = module.ARMS["perturb96-all-target-3x"]
+    assert {k: v for k, v in more.items() if k != "perturb_frames"} == {
+        k: v for k, v in module.ARMS[module.DEFAULT_ARM].items() if k != "perturb_frames"
+    }
+    assert (more["perturb_frames"], module.ARMS[module.DEFAULT_ARM]["perturb_frames"]) == (96, 32)
+    assert module.arm_config("perturb96-all-target-3x", scale, 0, Path("x")) == base
