@@ -15,7 +15,8 @@ close on training seeds 0, 1 and 2 (docs/results.md, "Perturbed frames on the ma
 An arm with ``ema_decay`` is scored twice, with its moving average and with its optimiser weights
 (row ``<arm>@raw``, the same training). The ``DERIVED`` arms continue another arm's run: a DAgger
 round on pick, place and close (``*-dagger``), and the same fine-tuning on the expert data alone
-(``*-finetune``, its control).
+(``*-finetune``, its control). ``--ensemble`` also scores each arm's training seeds acting as one
+network (row ``<arm>+ensemble``: their actions averaged, ``prism.PolicyEnsemble``).
 
 Time here (2 cores, measured 2026-12-17): ``small`` collects 4 × 300 demonstrations in ~8.5 min
 (once; the perturbed frames ~0.5 min a task more), trains 6000 steps in ~7 min an arm (``*-3x``:
@@ -52,7 +53,14 @@ from optimize.dagger import DaggerConfig, dagger, dagger_cost
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, wilson_interval
 from optimize.run import StageTimer, collect_stage, perturb_stage_name, perturbed_tasks
 from optimize.run_config import CollectSettings, RunConfig
-from prism import AugmentConfig, ModelConfig, PRISMConfig, PrismDataset, load_policy
+from prism import (
+    AugmentConfig,
+    ModelConfig,
+    PRISMConfig,
+    PrismDataset,
+    load_policy,
+    write_ensemble,
+)
 
 NAME = "onboard_manip"
 MANIPULATION = TASKS[1:]
@@ -265,6 +273,13 @@ class Args:
             "expert's 0.012; 0.03 made the session-10 rows: use another --runs)"
         ),
     ] = None
+    ensemble: Annotated[
+        bool,
+        tyro.conf.arg(
+            help="also score each arm's training seeds acting as one (their actions averaged, "
+            "prism.PolicyEnsemble): row '<arm>+ensemble'"
+        ),
+    ] = False
     image_size: Annotated[
         int | None,
         tyro.conf.arg(
@@ -398,12 +413,13 @@ def main(args: Args) -> dict[str, Any]:
     rows = []
     for arm in args.arms:
         folders, collect_s = data_folders(arm, root, scale, args.workers, args.insert_tol)
+        runs: list[tuple[PRISMConfig, float]] = []
         for seed in args.seeds:
             cfg, train_s = trained(arm, seed, root, scale, folders, args.workers)
+            runs.append((cfg, train_s))
             # an averaged run is also scored with its optimiser's weights: the same training
             for weights in ("auto", "raw") if cfg.ema_decay else ("auto",):
-                t_eval = time.perf_counter()
-                row: dict[str, Any] = {
+                row = {
                     "arm": arm if weights == "auto" else f"{arm}@{weights}",
                     "seed": seed,
                     "config": ARMS[arm] | ({} if weights == "auto" else {"weights": weights}),
@@ -413,21 +429,22 @@ def main(args: Args) -> dict[str, Any]:
                     "train_min": train_s / 60,
                     "policy": str(cfg.out),
                 }
-                config = dataclasses.replace(evals, weights=weights)
-                for task in TASKS:
-                    row[task] = scored(cfg.out, task, "onboard", config)
-                    row[f"{task} π_P"] = scored(cfg.out, task, "privileged", config)
-                row["eval_min"] = (time.perf_counter() - t_eval) / 60
-                for suffix in ("", " π_P"):  # pooled over the three manipulation tasks
-                    wins = sum(row[t + suffix]["wins"] for t in MANIPULATION)
-                    n = sum(row[t + suffix]["episodes"] for t in MANIPULATION)
-                    row["manipulation" + suffix] = {
-                        "success": wins / n,
-                        "ci95": list(wilson_interval(wins, n)),
-                        "episodes": n,
-                    }
-                rows.append(row)
-                print(f"onboard manipulation: {row['arm']} seed {seed}: {_line(row)}", flush=True)
+                rows.append(scored_row(row, cfg.out, dataclasses.replace(evals, weights=weights)))
+        if args.ensemble and len(runs) > 1:  # the seeds' networks acting together
+            seeds = "+".join(str(s) for s in args.seeds)
+            out = root / f"{arm}-ensemble-s{seeds.replace('+', '-')}"
+            write_ensemble(out, [cfg.out for cfg, _ in runs])
+            row = {
+                "arm": f"{arm}+ensemble",
+                "seed": seeds,
+                "config": ARMS[arm] | {"ensemble": list(args.seeds)},
+                "demonstrations_per_task": scale.episodes,
+                "steps": runs[0][0].steps,
+                "collect_min": collect_s / 60,
+                "train_min": sum(t for _, t in runs) / 60,
+                "policy": str(out),
+            }
+            rows.append(scored_row(row, out, evals))
     payload = {
         "experiment": NAME,
         "scale": dataclasses.asdict(scale) | {"name": args.scale},
@@ -441,6 +458,26 @@ def main(args: Args) -> dict[str, Any]:
     shown = DEFAULT_ARM if DEFAULT_ARM in args.arms else args.arms[0]
     print(f"onboard manipulation: {_line(next(r for r in rows if r['arm'] == shown))}")
     return payload
+
+
+def scored_row(row: dict[str, Any], policy: Path, evals: EvalConfig) -> dict[str, Any]:
+    """``row`` with ``policy``'s π_R and π_P results on every task (human design) and their pools
+    over the manipulation tasks; printed as it is done."""
+    t_eval = time.perf_counter()
+    for task in TASKS:
+        row[task] = scored(policy, task, "onboard", evals)
+        row[f"{task} π_P"] = scored(policy, task, "privileged", evals)
+    row["eval_min"] = (time.perf_counter() - t_eval) / 60
+    for suffix in ("", " π_P"):  # pooled over the three manipulation tasks
+        wins = sum(row[t + suffix]["wins"] for t in MANIPULATION)
+        n = sum(row[t + suffix]["episodes"] for t in MANIPULATION)
+        row["manipulation" + suffix] = {
+            "success": wins / n,
+            "ci95": list(wilson_interval(wins, n)),
+            "episodes": n,
+        }
+    print(f"onboard manipulation: {row['arm']} seed {row['seed']}: {_line(row)}", flush=True)
+    return row
 
 
 def _line(row: dict[str, Any]) -> str:

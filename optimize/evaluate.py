@@ -110,7 +110,7 @@ def _run_batch(
     if mode != "expert":
         import torch
 
-        from prism import load_policy
+        from prism import load_acting
 
         # One thread: with MuJoCo (or another worker) on the other core, torch's second OpenMP
         # thread stalls every op (a batch of 8 took 77–210 ms instead of 4 ms; docs/performance.md).
@@ -118,7 +118,7 @@ def _run_batch(
         key = (policy_path, precision, weights)
         policy = _POLICIES.get(key) or _POLICIES.setdefault(
             key,
-            load_policy(policy_path, precision=precision, weights=weights),  # type: ignore[arg-type]
+            load_acting(policy_path, precision=precision, weights=weights),  # type: ignore[arg-type]
         )
     env_id = morphgym.ENV_IDS[task]
     image_size = image_size_for(image_size, policy)
@@ -275,10 +275,12 @@ def evaluate(
     config: EvalConfig | None = None,
     **fields: Any,
 ) -> EvalResult:
-    """Success rate of ``policy`` (a run folder or checkpoint) on design ``morph`` for ``task``.
+    """Success rate of ``policy`` (a run folder, checkpoint or ensemble folder) on design ``morph``
+    for ``task``.
 
     Args:
-        policy: path of a PRISM run or checkpoint; ``None`` with ``mode="expert"``.
+        policy: path of a PRISM run or checkpoint, or of a folder ``prism.write_ensemble`` made
+            (its members act together, ``prism.PolicyEnsemble``); ``None`` with ``mode="expert"``.
         morph: the design (``None`` is the human design).
         task: ``reach``, ``pick``, ``place`` or ``close``.
         episodes, seed: :class:`EvalConfig`'s, when given.

@@ -311,15 +311,21 @@ def cached_evaluation(
     stem: str,
     summary: Callable[[EvalResult], dict[str, Any]],
 ) -> dict[str, Any]:
-    """``summary`` of :func:`evaluate` of ``policy`` (a PRISM run) on ``design`` and ``task``,
+    """``summary`` of :func:`evaluate` of ``policy`` (a PRISM run, or an ensemble folder whose
+    stamp is its members') on ``design`` and ``task``,
     kept beside the policy: ``<policy>/evals/<stem>_<mode>_<episodes>_<seed>.json`` (``stem`` names
     the design, and the task where there are several; ``_raw`` or ``_ema`` follows the mode when
     ``config.weights`` names them), with the size and modification time of the
     policy's ``checkpoint.pt``. A later call for the same checkpoint reads the file back; one for a
     retrained policy evaluates afresh.
     """
-    checkpoint = (policy / "checkpoint.pt").stat()
-    stamp = [checkpoint.st_size, checkpoint.st_mtime_ns]
+    from prism.policy import ensemble_members
+
+    members = ensemble_members(policy)  # an ensemble's stamp is its members'
+    files = [m if m.is_file() else m / "checkpoint.pt" for m in members or [policy]]
+    stamps = [f.stat() for f in files]
+    stamp: list[Any] = [[s.st_size, s.st_mtime_ns] for s in stamps]
+    stamp = stamp if members else stamp[0]
     weights = "" if config.weights == "auto" else f"_{config.weights}"
     cache = policy / "evals" / f"{stem}_{config.mode}{weights}_{config.episodes}_{config.seed}.json"
     if cache.exists():

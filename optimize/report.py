@@ -313,9 +313,9 @@ def replay(
     )
     policy = None
     if scfg.objective != "expert":
-        from prism import load_policy
+        from prism import load_acting
 
-        policy = load_policy(scfg.policy)  # type: ignore[arg-type]
+        policy = load_acting(scfg.policy)  # type: ignore[arg-type]  # a run or an ensemble
     firsts: list[np.ndarray] = []
     outcomes: dict[str, dict[str, Any]] = {}
     writer = (
@@ -585,8 +585,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _image_size(scfg: SearchConfig) -> int:
     """The onboard image side the search scored designs at (the policy's when it named none)."""
-    from prism import load_policy
+    from prism import load_acting
 
     size = scfg.eval.image_size
     named = size is not None or scfg.policy is None
-    return image_size_for(size, None if named else load_policy(scfg.policy))  # type: ignore[arg-type]
+    return image_size_for(size, None if named else load_acting(scfg.policy))  # type: ignore[arg-type]

@@ -38,7 +38,14 @@ from prism.errors import (
 )
 from prism.losses import align_loss, alignment_distance, bc_loss, quaternion_angle
 from prism.model import MagicModel
-from prism.policy import Policy, load_policy
+from prism.policy import (
+    Policy,
+    PolicyEnsemble,
+    combine_actions,
+    load_acting,
+    load_policy,
+    write_ensemble,
+)
 from prism.schema import PRIVILEGED_KEYS, PRIVILEGED_SIZES, TASKS, flatten_privileged
 from prism.stats import Statistics
 from prism.trainer import Trainer
@@ -57,6 +64,7 @@ __all__ = [
     "ObservationError",
     "PRISMConfig",
     "Policy",
+    "PolicyEnsemble",
     "PrismDataset",
     "PrismError",
     "ShapeError",
@@ -67,9 +75,12 @@ __all__ = [
     "alignment_distance",
     "augment_images",
     "bc_loss",
+    "combine_actions",
     "flatten_privileged",
+    "load_acting",
     "load_checkpoint",
     "load_policy",
     "quaternion_angle",
     "save_checkpoint",
+    "write_ensemble",
 ]

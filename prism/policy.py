@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal, get_args
@@ -13,7 +14,7 @@ from prism.checkpoint import load_checkpoint
 from prism.config import PRISMConfig
 from prism.errors import CheckpointError, ConfigError, ObservationError
 from prism.model import MagicModel, build_model
-from prism.schema import LOWDIM_WIDTHS, flatten_privileged
+from prism.schema import ACTION_DIM, ACTION_QUAT, LOWDIM_WIDTHS, flatten_privileged
 from prism.stats import Statistics
 
 Mode = Literal["onboard", "privileged"]
@@ -226,3 +227,116 @@ def load_policy(
         ) from err
     model.eval()
     return Policy(model, checkpoint.config, checkpoint.step, precision)
+
+
+#: The file that makes a folder an ensemble of trained runs (`write_ensemble`, `load_acting`).
+ENSEMBLE_FILE = "ensemble.json"
+
+
+def combine_actions(actions: np.ndarray) -> np.ndarray:
+    """The ensemble's action from its members' env actions `(M, ..., 8)` → `(..., 8)`.
+
+    xyz and finger are the members' mean. The quaternions are averaged after each is turned to
+    the first member's hemisphere (q and −q are one orientation) and the mean normalised: for
+    orientations within a few tens of degrees of each other this is the chordal L2 mean, the
+    rotation nearest all of them (Hartley et al. 2013). With one member it is that member's action.
+    """
+    actions = np.asarray(actions, dtype=np.float32)
+    if actions.ndim < 2 or actions.shape[-1] != ACTION_DIM:
+        raise ObservationError(
+            f"combine_actions needs (M, ..., {ACTION_DIM}) actions; got {actions.shape}"
+        )
+    quats = actions[..., ACTION_QUAT]
+    signs = np.where(np.sum(quats * quats[:1], axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    quat = np.mean(quats * signs, axis=0)
+    quat /= np.maximum(np.linalg.norm(quat, axis=-1, keepdims=True), 1e-8)
+    out = np.mean(actions, axis=0)
+    out[..., ACTION_QUAT] = quat
+    return out.astype(np.float32)
+
+
+class PolicyEnsemble:
+    """Several trained policies acting as one: each acts on the observation, and the actions are
+    combined (`combine_actions`). Beyond the paper: training seeds of one configuration differ in
+    closed loop by more than their training losses do (docs/results.md), and an average of their
+    actions keeps what they agree on.
+
+    The members must act alike: the same image size, rotation action and regime. `stats`,
+    `config` and `rotation_action` are the first member's; `step` the smallest.
+    """
+
+    def __init__(self, members: list[Policy]) -> None:
+        if len(members) < 2:
+            raise ConfigError(f"an ensemble needs at least two policies, got {len(members)}")
+        first = members[0]
+        for m in members[1:]:
+            for what, a, b in (
+                ("image size", first.stats.image_size, m.stats.image_size),
+                ("rotation_action", first.rotation_action, m.rotation_action),
+                ("regime", first.config.regime, m.config.regime),
+            ):
+                if a != b:
+                    raise ConfigError(
+                        f"ensemble members disagree on their {what}: {a!r} ({first.config.out}) "
+                        f"against {b!r} ({m.config.out})"
+                    )
+        self.members = members
+
+    @property
+    def stats(self) -> Statistics:
+        return self.members[0].stats
+
+    @property
+    def config(self) -> PRISMConfig:
+        return self.members[0].config
+
+    @property
+    def step(self) -> int:
+        return min(m.step for m in self.members)
+
+    @property
+    def rotation_action(self) -> str:
+        return self.members[0].rotation_action
+
+    def act(self, obs: Mapping[str, Any], mode: Mode = "onboard") -> np.ndarray:
+        """`Policy.act` of every member on `obs`, combined: `(8,)` or `(B, 8)`."""
+        return combine_actions(np.stack([m.act(obs, mode) for m in self.members]))
+
+
+def write_ensemble(out: str | Path, members: list[str | Path]) -> Path:
+    """Make `out` an ensemble of the trained runs (or checkpoints) `members`: writes
+    `out/ensemble.json` with their absolute paths; `load_acting(out)` loads it. Checks that each
+    member loads and that they act alike (`PolicyEnsemble`)."""
+    PolicyEnsemble([load_policy(m) for m in members])  # refuses members that cannot act together
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / ENSEMBLE_FILE
+    path.write_text(json.dumps({"members": [str(Path(m).resolve()) for m in members]}, indent=1))
+    return path
+
+
+def ensemble_members(path: str | Path) -> list[Path] | None:
+    """The member runs of the ensemble folder (or file) `path`, or None when it is no ensemble."""
+    path = Path(path)
+    file = path if path.name == ENSEMBLE_FILE else path / ENSEMBLE_FILE
+    if not file.is_file():
+        return None
+    try:
+        members = json.loads(file.read_text())["members"]
+    except (ValueError, KeyError, TypeError) as err:
+        raise CheckpointError(f"{file}: not an ensemble file ({err})") from err
+    return [Path(m) for m in members]
+
+
+def load_acting(
+    path: str | Path,
+    device: str | torch.device = "cpu",
+    precision: Precision = "float32",
+    weights: Weights = "auto",
+) -> Policy | PolicyEnsemble:
+    """`load_policy(path)`, or the `PolicyEnsemble` of its members where `path` holds an
+    `ensemble.json` (`write_ensemble`); each member is loaded with the same arguments."""
+    members = ensemble_members(path)
+    if members is None:
+        return load_policy(path, device, precision, weights)
+    return PolicyEnsemble([load_policy(m, device, precision, weights) for m in members])

@@ -94,6 +94,25 @@ def test_onboard_manipulation_experiment_writes_its_results(tmp_path):
     again = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and "training" not in again.stdout  # resumed: nothing retrained
     assert again.stdout.strip().splitlines()[-1] == last
+    # a second seed, and the two networks acting as one; seed 0 is read back from disk
+    command += ["--seeds", "0", "1", "--ensemble", "--name", "ensemble"]
+    both = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+    assert both.returncode == 0, both.stderr[-3000:]
+    assert both.stdout.count("training") == 1  # seed 1 only
+    results = json.loads((tmp_path / "results" / "ensemble.json").read_text())
+    zero, one, ensemble = results["rows"]
+    assert (zero["seed"], one["seed"], ensemble["seed"]) == (0, 1, "0+1")
+    assert zero["pick"] == row["pick"]  # the cached evaluation of seed 0
+    assert ensemble["arm"] == "perturb-32-target+ensemble"
+    assert ensemble["config"]["ensemble"] == [0, 1]
+    assert ensemble["train_min"] == pytest.approx(zero["train_min"] + one["train_min"])
+    members = json.loads((Path(ensemble["policy"]) / "ensemble.json").read_text())["members"]
+    assert members == [str(Path(zero["policy"]).resolve()), str(Path(one["policy"]).resolve())]
+    assert all(ensemble[t]["episodes"] == 2 for t in ("reach", "pick", "place", "close"))
+    assert (
+        "| perturb-32-target+ensemble | 0+1 | 20 |"
+        in (tmp_path / "results" / "ensemble.md").read_text()
+    )
 
 
 def _load_manip():
