@@ -21,7 +21,7 @@ import numpy as np
 
 import morphgym
 from optimize.evaluate import HELD_OUT_SEED
-from prism import load_policy
+from prism import ChunkFollower, load_policy
 
 DRIVES = ("pi_R", "pi_R xyz + expert rotation", "expert xyz + pi_R rotation")
 
@@ -30,10 +30,11 @@ def rollout(env: gym.Env, expert, policy, seed: int, drive: str) -> dict[str, fl
     """One episode of ``drive``; its success, final and smallest distance and final angle."""
     obs, info = env.reset(seed=seed)
     expert.reset(obs, info)
+    follower = ChunkFollower(policy, 1)  # as the evaluator acts (a chunked head's ensemble)
     smallest = np.inf
     while True:
         label = expert.act(obs)
-        action = np.asarray(policy.act(obs, mode="onboard"), dtype=np.float32).copy()
+        action = np.asarray(follower.act(obs, 0, mode="onboard"), dtype=np.float32).copy()
         if policy.rotation_action == "target":
             action = env.unwrapped.delta_action(action)
         if drive == DRIVES[1]:

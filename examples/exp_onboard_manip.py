@@ -152,6 +152,17 @@ ARMS: dict[str, dict[str, Any]] = {
         "steps_factor": 3,
         "model": {"task_film": True},
     },
+    # the default arm with action chunks (ACT, Zhao et al. 2023): the head predicts the next 8
+    # actions, and each step executes the temporal ensemble of the last 8 chunks' predictions,
+    # against the closed-loop drift of a one-frame π_R (and place's "just before / just after"
+    # the release); not yet run
+    "perturb-all-target-3x-chunk8": {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": TASKS,
+        "steps_factor": 3,
+        "model": {"action_chunk": 8},
+    },
     # the default arm with DrQ's random shift of every training image (±4 px at 64²): against
     # encoder R's over-fitting to the demonstrations' images
     "perturb-all-target-3x-shift": {

@@ -51,7 +51,7 @@ from optimize.experiments import (
     train_or_resume,
     write_table,
 )
-from prism import PRISMConfig, PrismDataset, load_policy
+from prism import ChunkFollower, PRISMConfig, PrismDataset, load_policy
 
 NAME = "onboard_reach"
 
@@ -362,11 +362,12 @@ def episode_strip(policy: Path, seed: int, image_size: int, path: Path, every: i
         rotation_action=policy_.rotation_action,
     )
     obs, _ = env.reset(seed=seed)
+    follower = ChunkFollower(policy_, 1)  # as the evaluator acts (a chunked head's ensemble)
     pairs = []
     for step in range(6 * every):
         if step % every == 0:
             pairs.append(side_by_side(env.render(), obs["image"], fit="crop"))
-        obs, _, terminated, truncated, _ = env.step(np.asarray(policy_.act(obs)))
+        obs, _, terminated, truncated, _ = env.step(follower.act(obs, 0))
         if terminated or truncated:
             break
     env.close()

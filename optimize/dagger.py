@@ -133,7 +133,7 @@ def _rollout_unit(
     import morphgym
     from morphgym.dataset import Episode, write_shard
     from morphgym.mjcf import mjcf_sha1
-    from prism import load_policy
+    from prism import ChunkFollower, load_policy
 
     torch.set_num_threads(1)
     key = (policy, task, image_size)
@@ -141,21 +141,28 @@ def _rollout_unit(
         env = gym.make(morphgym.ENV_IDS[task], morph="random", image_size=image_size)
         _WORKER.update(key=key, env=env, expert=morphgym.make_expert(env), pol=load_policy(policy))
     env, expert, pol = _WORKER["env"], _WORKER["expert"], _WORKER["pol"]
+    # a chunked head acts as in evaluation: the temporal ensemble of its chunks
+    follower = ChunkFollower(pol, 1) if pol.action_chunk > 1 else None
     expert.patient = labels == "patient"
     episodes, successes, t0 = [], 0, time.perf_counter()
     for seed in seeds:
         obs, info = env.reset(seed=seed)
         expert.reset(obs, info)
+        if follower is not None:
+            follower.reset(0)
         rng = np.random.default_rng([seed, 0xDA66])
         u = env.unwrapped
         episode = Episode(u.task_name, seed, u.morph.to_array(), mjcf_sha1(u.morph, u.task_name))
         episode.source = "policy+expert-labels"
         for _ in range(max_steps):
             label = expert.act(obs)
+            ensembled = None
+            if follower is not None:  # every step, the expert's too: the chunks follow the episode
+                ensembled = follower.act(obs, 0, mode)  # type: ignore[arg-type]  # a checked str
             if rng.random() < beta:
                 executed = label
             else:
-                executed = np.asarray(pol.act(obs, mode=mode))
+                executed = np.asarray(pol.act(obs, mode=mode)) if ensembled is None else ensembled
                 if pol.rotation_action == "target":  # the env and the dataset take a turn
                     executed = u.delta_action(executed)
             episode.add(obs, label, u.data.qpos, u.data.qvel, executed)

@@ -103,6 +103,10 @@ def _run_batch(
 ) -> list[tuple[int, bool, int, dict[str, float], dict[str, float]]]:
     """Episodes ``seeds`` on ``envs_per_worker`` envs stepped together.
 
+    A policy acts through a ``prism.ChunkFollower``: for a chunked head (``model.action_chunk`` >
+    1) each env executes the temporal ensemble of its last chunks, its history cleared at every
+    episode start; for the paper's one action it is ``policy.act`` on the batch, unchanged.
+
     Returns:
         Per episode ``(seed, success, steps, final terms, smallest terms)``.
     """
@@ -110,7 +114,7 @@ def _run_batch(
     if mode != "expert":
         import torch
 
-        from prism import load_acting
+        from prism import ChunkFollower, load_acting
 
         # One thread: with MuJoCo (or another worker) on the other core, torch's second OpenMP
         # thread stalls every op (a batch of 8 took 77–210 ms instead of 4 ms; docs/performance.md).
@@ -130,16 +134,23 @@ def _run_batch(
     )
     envs = vec.envs
     experts = [morphgym.make_expert(e) for e in envs] if mode == "expert" else None
+    follower = None if policy is None else ChunkFollower(policy, n)
     queue = list(seeds)
     out: list[tuple[int, bool, int, dict[str, float], dict[str, float]]] = []
     slots: list[dict[str, Any] | None] = [None] * n
+
+    def start(i: int) -> dict[str, Any]:
+        if follower is not None:
+            follower.reset(i)  # a new episode: no chunk of the last one predicts its steps
+        return _start(envs[i], experts[i] if experts else None, queue.pop(0))
+
     for i in range(n):
-        slots[i] = _start(envs[i], experts[i] if experts else None, queue.pop(0))
+        slots[i] = start(i)
     while any(s is not None for s in slots):
         live = [i for i, s in enumerate(slots) if s is not None]
-        if policy is not None:
+        if follower is not None:
             batch = _stack([slots[i]["obs"] for i in live])  # type: ignore[index]
-            actions = np.asarray(policy.act(batch, mode=mode))
+            actions = follower.act(batch, live, mode=mode)  # type: ignore[arg-type]
         else:
             actions = np.stack([experts[i].act(slots[i]["obs"]) for i in live])  # type: ignore[index]
         for action, i in zip(actions, live):
@@ -154,11 +165,7 @@ def _run_batch(
             if terminated or truncated:
                 row = (slot["seed"], bool(info["is_success"]), slot["steps"], terms, smallest)
                 out.append(row)
-                slots[i] = (
-                    _start(envs[i], experts[i] if experts else None, queue.pop(0))
-                    if queue
-                    else None
-                )
+                slots[i] = start(i) if queue else None
     vec.close()
     return out
 

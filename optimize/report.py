@@ -313,7 +313,7 @@ def replay(
     )
     policy = None
     if scfg.objective != "expert":
-        from prism import load_acting
+        from prism import ChunkFollower, load_acting
 
         policy = load_acting(scfg.policy)  # type: ignore[arg-type]  # a run or an ensemble
     firsts: list[np.ndarray] = []
@@ -340,8 +340,8 @@ def replay(
                     expert = morphgym.make_expert(env)
                     expert.reset(obs, info)
                     act: Callable[[dict[str, Any]], np.ndarray] = expert.act
-                else:
-                    act = functools.partial(policy.act, mode=mode)
+                else:  # as the evaluator acts: a chunked head's temporal ensemble
+                    act = functools.partial(ChunkFollower(policy, 1).act, slots=0, mode=mode)
                 firsts.append(_frame(env, onboard))
                 if writer is None:
                     continue

@@ -19,7 +19,8 @@ What lives here:
 - `losses`: the PRISM losses: behaviour cloning and latent alignment.
 - `trainer`: the `Trainer`: one run of a regime on a dataset, logged, checkpointed, resumable.
 - `checkpoint`: the one-file checkpoint, loadable with `torch.load(weights_only=True)`.
-- `policy`: `Policy` (π_R onboard, π_P privileged) acting on env observations, and `load_policy`.
+- `policy`: `Policy` (π_R onboard, π_P privileged) acting on env observations, and `load_policy`;
+  `ChunkFollower` executes a chunked head's temporal ensemble (`model.action_chunk`).
 - `cli`: `magic train`, its options generated from `PRISMConfig`.
 - `errors`: `PrismError` and its subclasses.
 """
@@ -39,11 +40,13 @@ from prism.errors import (
 from prism.losses import align_loss, alignment_distance, bc_loss, quaternion_angle
 from prism.model import MagicModel
 from prism.policy import (
+    ChunkFollower,
     Policy,
     PolicyEnsemble,
     combine_actions,
     load_acting,
     load_policy,
+    temporal_ensemble,
     write_ensemble,
 )
 from prism.schema import PRIVILEGED_KEYS, PRIVILEGED_SIZES, TASKS, flatten_privileged
@@ -57,6 +60,7 @@ __all__ = [
     "AugmentConfig",
     "Checkpoint",
     "CheckpointError",
+    "ChunkFollower",
     "ConfigError",
     "DatasetError",
     "MagicModel",
@@ -82,5 +86,6 @@ __all__ = [
     "load_policy",
     "quaternion_angle",
     "save_checkpoint",
+    "temporal_ensemble",
     "write_ensemble",
 ]

@@ -7,6 +7,7 @@ from it (nested fields become `--model.image-encoder`, `--augment.prob`, …).
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -78,9 +79,33 @@ class ModelConfig:
     joints privileged. `Policy.act` then needs the observation's `privileged` in onboard mode too
     (only these keys are read). Beyond the paper: the camera then has to find the task, not the
     hand."""
+    action_chunk: int = 1
+    """Actions the head π predicts from one observation: those of this step and the k − 1 next
+    (an action chunk, ACT, Zhao et al. 2023); 1 = one action, the paper. With k > 1 the BC loss
+    averages over the chunk's slots that exist in the demonstration (only slot 0 for perturbed
+    frames and DAgger rollouts, whose next labels do not continue from the frame), `Policy.act`
+    returns slot 0 and the evaluator executes the temporal ensemble of the last k chunks
+    (`prism.ChunkFollower`). Beyond the paper: against the compounding error of a one-frame
+    policy in closed loop."""
+    chunk_weight_m: float = 0.01
+    """Temporal ensembling of the chunks (`action_chunk` > 1): the k predictions made for one
+    step, oldest first, weigh exp(−m · i) (ACT: m = 0.01); 0 = equal weights, larger m favours
+    the older predictions. Beyond the paper."""
 
     def __post_init__(self) -> None:
         _check_choice("model.image_encoder", self.image_encoder, ImageEncoderName)
+        chunk = self.action_chunk
+        if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
+            raise ConfigError(
+                f"model.action_chunk={chunk!r} must be an integer >= 1 (actions predicted per "
+                "observation; 1 = the paper's single action)"
+            )
+        m = self.chunk_weight_m
+        if isinstance(m, bool) or not isinstance(m, int | float) or not 0.0 <= m < math.inf:
+            raise ConfigError(
+                f"model.chunk_weight_m={m!r} must be a finite number >= 0 (the temporal "
+                "ensemble's exp(-m·i) weights; ACT uses 0.01)"
+            )
         for name in ("state_head", "onboard_state"):
             keys = tuple(getattr(self, name))
             object.__setattr__(self, name, keys)

@@ -8,10 +8,13 @@ itself (`cache_images=True` loads them into memory too, for small sets).
 
 Indexing with an int gives one sample, with a sequence of ints a whole batch: the `Trainer` hands a
 `StepBatchSampler` to a `DataLoader` with `batch_size=None`, so a worker builds a batch in one call.
+With `action_chunk` = k > 1 a sample also carries the actions of its episode's next k − 1 steps,
+gathered at batch time from the same in-memory arrays (`PrismDataset.chunk_rows`).
 """
 
 from __future__ import annotations
 
+import copy
 import os
 import re
 from collections.abc import Iterator, Sequence
@@ -40,7 +43,10 @@ EE_GOAL_QUAT = privileged_columns(("ee_goal",))[3:7]
 
 Batch = dict[str, np.ndarray]
 """Arrays by key: `image` (…, H, W, 3) uint8 and `goal`, `task`, `morph`, `privileged`, `action`
-(…, width) float32, with a leading batch axis B for a batch."""
+(…, width) float32, with a leading batch axis B for a batch; with `action_chunk` = k > 1 also
+`action_chunk` (…, k, 8) (the actions of steps t … t + k − 1), `action_chunk_mask` (…, k) float32
+(1 where that label is the demonstration's continuation) and `action_chunk_ee_goal_quat`
+(…, k, 4), the raw privileged `ee_goal` orientation of those steps (`with_target_rotation`)."""
 
 _EPISODE = re.compile(r"^demo_(\d+)$")
 _WIDTHS = {**LOWDIM_WIDTHS, "action": ACTION_DIM}
@@ -56,6 +62,13 @@ _LOWDIM_PATHS = {
 RELABELLED = "policy+expert-labels"
 """Episode `source` of DAgger rollouts: a policy drove, the expert labelled every state. Their
 labels hold whether or not the rollout succeeded, so `successful_only` keeps them."""
+PERTURBED = "expert-perturbed"
+"""Episode `source` of `magic perturb`: unrelated expert-labelled states near a demonstration
+(`morphgym.perturb.SOURCE`, copied: prism may not import morphgym)."""
+NOT_TRAJECTORIES = frozenset({RELABELLED, PERTURBED})
+"""Sources whose next step's label is not the expert's continuation from a step: perturbed frames
+are unrelated states, and in a DAgger rollout the policy chose where the next state lies. An
+action chunk (`PrismDataset.chunk_rows`) takes only its first label from them."""
 
 
 def dataset_files(source: str | Path | Sequence[str | Path]) -> list[Path]:
@@ -152,6 +165,8 @@ class PrismDataset(torch.utils.data.Dataset):
         load_images: return images; `False` skips them (for `privileged-bc`).
         successful_only: skip episodes whose `success` attribute is false, except DAgger's
             relabelled rollouts (`source` = `policy+expert-labels`).
+        action_chunk: k, the actions a sample carries (`model.action_chunk`): 1 = its own only;
+            see `Batch` and `chunk_rows`. `with_action_chunk` gives the same data with another k.
 
     Raises:
         DatasetError: a file or episode does not follow `docs/dataset.md`, the shards disagree on
@@ -165,13 +180,18 @@ class PrismDataset(torch.utils.data.Dataset):
         cache_images: bool = False,
         load_images: bool = True,
         successful_only: bool = True,
+        action_chunk: int = 1,
     ) -> None:
+        if not isinstance(action_chunk, int) or isinstance(action_chunk, bool) or action_chunk < 1:
+            raise ConfigError(f"action_chunk={action_chunk!r} must be an integer >= 1")
+        self.action_chunk = action_chunk
         self.files = dataset_files(source)
         self.load_images = load_images
         self.image_size = 0
         self._episodes: list[tuple[int, str]] = []  # (file index, group path)
         lowdim: dict[str, list[np.ndarray]] = {name: [] for name in _LOWDIM_PATHS}
         lengths: list[int] = []
+        trajectory: list[bool] = []  # per episode: its steps follow each other (`chunk_rows`)
         for file_index, path in enumerate(self.files):
             try:
                 f = h5py.File(path, "r")
@@ -187,7 +207,8 @@ class PrismDataset(torch.utils.data.Dataset):
                 self.image_size = size
                 for name in _episode_names(f, path):
                     group = f["data"][name]
-                    relabelled = _attribute(group, "source") == RELABELLED
+                    kind = _attribute(group, "source")  # absent in old shards: `expert`
+                    relabelled = kind == RELABELLED
                     if successful_only and not relabelled and _attribute(group, "success") is False:
                         continue
                     steps, arrays = _read_episode(group, f"{path}:/data/{name}", size)
@@ -195,6 +216,7 @@ class PrismDataset(torch.utils.data.Dataset):
                         continue
                     self._episodes.append((file_index, f"data/{name}/obs/image"))
                     lengths.append(steps)
+                    trajectory.append(kind not in NOT_TRAJECTORIES)
                     for key, value in arrays.items():
                         lowdim[key].append(value)
         if not lengths:
@@ -204,6 +226,8 @@ class PrismDataset(torch.utils.data.Dataset):
         self._episode_of = np.repeat(np.arange(len(lengths), dtype=np.int64), lengths)  # (N,)
         starts = np.cumsum([0, *lengths[:-1]])
         self._step_of = np.arange(len(self)) - np.repeat(starts, lengths)  # (N,)
+        self._length = np.asarray(lengths, dtype=np.int64)  # (E,) steps per episode
+        self._trajectory = np.asarray(trajectory, dtype=bool)  # (E,)
         self._pid = os.getpid()
         self._handles: dict[int, h5py.File] = {}
         self._images: dict[int, h5py.Dataset] = {}
@@ -230,6 +254,35 @@ class PrismDataset(torch.utils.data.Dataset):
             image_size=self.image_size,
         )
 
+    def with_action_chunk(self, action_chunk: int) -> PrismDataset:
+        """This dataset with samples of `action_chunk` actions (see `Batch`): itself when it has
+        that k already, else a shallow copy sharing the arrays (and the image cache)."""
+        if action_chunk == self.action_chunk:
+            return self
+        if not isinstance(action_chunk, int) or isinstance(action_chunk, bool) or action_chunk < 1:
+            raise ConfigError(f"action_chunk={action_chunk!r} must be an integer >= 1")
+        other = copy.copy(self)
+        other.action_chunk = action_chunk
+        other._handles, other._images = {}, {}  # each opens its own files
+        return other
+
+    def chunk_rows(self, indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The samples whose actions make the chunks of samples `indices` (B,), k = `action_chunk`.
+
+        Slot j of sample t (step s of its episode) is step s + j of the same episode, valid when
+        the episode has it and is a trajectory (not `NOT_TRAJECTORIES`; there only slot 0 is).
+
+        Returns:
+            `(rows, mask)`: (B, k) int64 sample indices, an invalid slot pointing at the sample
+            itself, and (B, k) float32, 1 where the slot is valid.
+        """
+        episode = self._episode_of[indices]  # (B,)
+        left = self._length[episode] - self._step_of[indices]  # (B,) steps s … end, >= 1
+        slots = np.arange(self.action_chunk)  # (k,)
+        valid = (slots < left[:, None]) & (self._trajectory[episode][:, None] | (slots == 0))
+        rows = indices[:, None] + np.where(valid, slots, 0)  # episodes are contiguous rows
+        return rows, valid.astype(np.float32)
+
     def __getitem__(self, index: int | Sequence[int] | np.ndarray) -> Batch:
         """One sample (`index` an int) or a batch (`index` a sequence of ints); see `Batch`."""
         scalar = np.ndim(index) == 0
@@ -238,6 +291,11 @@ class PrismDataset(torch.utils.data.Dataset):
             raise IndexError(f"index out of range for a dataset of {len(self)} samples")
         indices = indices % len(self)
         batch = {key: values[indices] for key, values in self.lowdim.items()}
+        if self.action_chunk > 1:
+            rows, batch["action_chunk_mask"] = self.chunk_rows(indices)
+            batch["action_chunk"] = self.lowdim["action"][rows]  # (B, k, 8)
+            goal = self.lowdim["privileged"][rows[..., None], EE_GOAL_QUAT]  # (B, k, 4)
+            batch["action_chunk_ee_goal_quat"] = goal
         if self.load_images:
             batch["image"] = (
                 self._cache[indices] if self._cache is not None else self._read_images(indices)
@@ -284,11 +342,21 @@ HOLD_TURN = np.deg2rad(1.0)  # [rad] less than this is a hold frame (see `hold_f
 
 def with_target_rotation(batch: dict[str, Any]) -> dict[str, Any]:
     """The batch with its action quaternions replaced by the raw privileged `ee_goal` orientation:
-    the labels of `rotation_action="target"` (`PRISMConfig`). Call it before `MagicModel.prepare`."""
-    action = torch.as_tensor(batch["action"]).clone()
-    privileged = torch.as_tensor(batch["privileged"])
-    action[:, ACTION_QUAT] = privileged[:, EE_GOAL_QUAT].to(action.dtype)
-    return {**batch, "action": action}
+    the labels of `rotation_action="target"` (`PRISMConfig`). Call it before `MagicModel.prepare`.
+    A chunk's labels (`action_chunk`) take the orientation of their own step, slot by slot."""
+    goal = torch.as_tensor(batch["privileged"])[:, EE_GOAL_QUAT]
+    out = {**batch, "action": _with_quaternion(batch["action"], goal)}
+    if "action_chunk" in batch:
+        chunk_goal = batch["action_chunk_ee_goal_quat"]
+        out["action_chunk"] = _with_quaternion(batch["action_chunk"], chunk_goal)
+    return out
+
+
+def _with_quaternion(action: Any, quat: Any) -> torch.Tensor:
+    """A copy of the actions (..., 8) with the quaternions (..., 4) in place of theirs."""
+    action = torch.as_tensor(action).clone()
+    action[..., ACTION_QUAT] = torch.as_tensor(quat).to(action.dtype)
+    return action
 
 
 def hold_frames(actions: np.ndarray) -> np.ndarray:

@@ -4,7 +4,8 @@
     L_align      = Huber(z_R, z_P)   (or MSE)
     L_total      = L_BC(π_R, â) + L_align(z_R, z_P) + L_BC(π_P, â)
 
-Actions are `(B, 8)` in the env's layout: xyz, quaternion wxyz, finger.
+Actions are `(B, 8)` in the env's layout: xyz, quaternion wxyz, finger; or `(B, k, 8)` action
+chunks (`model.action_chunk`), whose BC loss averages over the valid slots.
 """
 
 from __future__ import annotations
@@ -41,29 +42,48 @@ def quaternion_angle(q_pred: torch.Tensor, q_true: torch.Tensor) -> torch.Tensor
     return 2.0 * torch.atan2(torch.linalg.vector_norm(v, dim=-1), w.abs())
 
 
-def bc_loss(pred: torch.Tensor, target: torch.Tensor, rotation_weight: float = 1.0) -> torch.Tensor:
+def bc_loss(
+    pred: torch.Tensor,
+    target: torch.Tensor,
+    rotation_weight: float = 1.0,
+    mask: torch.Tensor | None = None,
+) -> torch.Tensor:
     """Behavioural cloning loss L_BC, averaged over the batch.
 
-    MSE over the four numbers xyz and finger, plus the relative rotation angle [rad].
+    MSE over the four numbers xyz and finger, plus the relative rotation angle [rad]. For action
+    chunks (`model.action_chunk`, beyond the paper) each sample's loss is the mean of L_BC over its
+    valid slots, so a sample weighs the same however many of its slots the data hold.
 
     Args:
-        pred: `(B, 8)` predicted actions (the quaternion need not be unit).
-        target: `(B, 8)` demonstrated actions.
+        pred: `(B, 8)` predicted actions, or `(B, k, 8)` chunks (the quaternion need not be unit).
+        target: the demonstrated actions, shaped as `pred`.
         rotation_weight: factor of the angle term (1 in the paper's formula).
+        mask: for chunks, `(B, k)`: 1 where slot j of sample b has a label, 0 where not (a
+            sample without any contributes 0); None: every slot has one.
 
     Returns:
         Scalar tensor.
     """
     if pred.shape != target.shape or pred.shape[-1] != ACTION_DIM:
         raise ShapeError(
-            f"bc_loss needs pred and target of shape (B, {ACTION_DIM}); got {tuple(pred.shape)} "
-            f"and {tuple(target.shape)}"
+            f"bc_loss needs pred and target of shape (B, {ACTION_DIM}) or (B, k, {ACTION_DIM}); "
+            f"got {tuple(pred.shape)} and {tuple(target.shape)}"
+        )
+    if mask is not None and (pred.ndim != 3 or mask.shape != pred.shape[:-1]):
+        raise ShapeError(
+            f"bc_loss's mask must be (B, k) for chunks (B, k, {ACTION_DIM}); got mask "
+            f"{tuple(mask.shape)} for pred {tuple(pred.shape)}"
         )
     linear = torch.cat([pred[..., ACTION_XYZ], pred[..., ACTION_FINGER]], dim=-1)
     linear_target = torch.cat([target[..., ACTION_XYZ], target[..., ACTION_FINGER]], dim=-1)
-    mse = (linear - linear_target).square().mean(dim=-1)  # (B,)
-    rotation = quaternion_angle(pred[..., ACTION_QUAT], target[..., ACTION_QUAT])  # (B,)
-    return (mse + rotation_weight * rotation).mean()
+    mse = (linear - linear_target).square().mean(dim=-1)  # (B,) or (B, k)
+    rotation = quaternion_angle(pred[..., ACTION_QUAT], target[..., ACTION_QUAT])  # (B,), (B, k)
+    per_action = mse + rotation_weight * rotation
+    if mask is None:
+        return per_action.mean()
+    mask = mask.to(per_action.dtype)
+    per_sample = (per_action * mask).sum(dim=-1) / mask.sum(dim=-1).clamp_min(1.0)  # (B,)
+    return per_sample.mean()
 
 
 def align_loss(

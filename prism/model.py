@@ -1,7 +1,8 @@
 """The MAGIC network: encoders R (onboard), P (privileged), M (morphology) and the policy head π.
 
 Each encoder ends in an L2 normalisation, so z_R, z_P ∈ R^D and z_M ∈ R^Dm are unit vectors. The
-head maps (z, z_M) to an action in the model's space (standardised xyz and finger, raw quaternion);
+head maps (z, z_M) to an action in the model's space (standardised xyz and finger, raw quaternion),
+or with `model.action_chunk` = k > 1 to the k actions of this step and the next (a chunk);
 π_R = π(z_R, z_M) and π_P = π(z_P, z_M) share it.
 """
 
@@ -235,7 +236,8 @@ class MagicModel(nn.Module):
         )
         self.privileged_encoder = mlp([PRIVILEGED_DIM + TASK_DIM, h, h, cfg.embed_dim])
         self.morph_encoder = mlp([MORPH_DIM, h, cfg.morph_dim])
-        self.head = mlp([cfg.embed_dim + cfg.morph_dim, h, h, ACTION_DIM])
+        # k actions side by side: with k = 1 the paper's head, weights and checkpoints unchanged
+        self.head = mlp([cfg.embed_dim + cfg.morph_dim, h, h, ACTION_DIM * cfg.action_chunk])
         # The auxiliary state head reads privileged entries back from (z_R, z_M): z_M because
         # the camera rides on the torso, whose length moves it. Absent unless configured, so
         # the paper's network and its checkpoints stay as they are.
@@ -253,11 +255,12 @@ class MagicModel(nn.Module):
 
         Args:
             batch: `image` (B, H, W, 3) uint8 (optional), `goal`, `task`, `morph`, `privileged`
-                (B, width) float32 and optionally `action` (B, 8) env actions.
+                (B, width) float32 and optionally `action` (B, 8) env actions, and a chunked
+                dataset's `action_chunk` (B, k, 8) env actions with their `action_chunk_mask`.
 
         Returns:
-            The same keys: `image` (B, 3, H, W) float in [0, 1] (channels-last), the low-dim inputs
-            and `action` standardised (`task` as it is).
+            The same keys: `image` (B, 3, H, W) float in [0, 1] (channels-last), the low-dim inputs,
+            `action` and `action_chunk` standardised (per slot), `task` and the mask as they are.
         """
         device = self.device
         out = {key: value.to(device, non_blocking=True) for key, value in batch.items()}
@@ -270,6 +273,7 @@ class MagicModel(nn.Module):
             ("morph", norm.morph),
             ("privileged", norm.privileged),
             ("action", norm.action),
+            ("action_chunk", norm.action),
         ):
             if key in out:
                 out[key] = standardise(out[key].float())
@@ -303,8 +307,16 @@ class MagicModel(nn.Module):
         return F.normalize(self.morph_encoder(inputs["morph"]), dim=-1)
 
     def policy(self, z: torch.Tensor, z_m: torch.Tensor) -> torch.Tensor:
-        """π(z, z_M): (B, 8) action in the model's space (standardised xyz / finger, raw quat)."""
-        return self.head(torch.cat([z, z_m], dim=-1))
+        """π(z, z_M): (B, 8) action in the model's space (standardised xyz / finger, raw quat);
+        with `model.action_chunk` > 1 the chunk's first action (slot 0, this step's)."""
+        if self.cfg.action_chunk == 1:
+            return self.head(torch.cat([z, z_m], dim=-1))
+        return self.policy_chunk(z, z_m)[:, 0]
+
+    def policy_chunk(self, z: torch.Tensor, z_m: torch.Tensor) -> torch.Tensor:
+        """π(z, z_M) as a chunk: (B, k, 8) actions in the model's space for this step (slot 0)
+        and the k − 1 next, k = `model.action_chunk` (k = 1: `policy`'s action as (B, 1, 8))."""
+        return self.head(torch.cat([z, z_m], dim=-1)).unflatten(-1, (-1, ACTION_DIM))
 
     def predict_state(self, z: torch.Tensor, z_m: torch.Tensor) -> torch.Tensor:
         """The state head's (B, k) standardised privileged entries `model.state_head` from (z, z_M)."""
@@ -318,9 +330,11 @@ class MagicModel(nn.Module):
         return inputs["privileged"][:, columns]
 
     def to_env_action(self, action: torch.Tensor) -> torch.Tensor:
-        """Model-space actions (B, 8) → env actions: xyz [m], unit quaternion, finger in [0, 1]."""
+        """Model-space actions (..., 8) → env actions: xyz [m], unit quaternion, finger in [0, 1];
+        per action, so a chunk (B, k, 8) becomes k env actions per sample."""
         action = self.normalizer.unaction(action.float())
-        xyz, quat, finger = action[:, ACTION_XYZ], action[:, ACTION_QUAT], action[:, ACTION_FINGER]
+        xyz, quat = action[..., ACTION_XYZ], action[..., ACTION_QUAT]
+        finger = action[..., ACTION_FINGER]
         return torch.cat([xyz, F.normalize(quat, dim=-1), finger.clamp(0.0, 1.0)], dim=-1)
 
 

@@ -1,9 +1,15 @@
-"""A trained MAGIC policy: π_R (onboard) and π_P (privileged), acting on env observations."""
+"""A trained MAGIC policy: π_R (onboard) and π_P (privileged), acting on env observations.
+
+A policy whose head predicts action chunks (`model.action_chunk` = k > 1, beyond the paper) acts
+with `act` (the chunk's first action, stateless), `act_chunk` (all k) or, as the evaluator does,
+through a `ChunkFollower`, which executes the temporal ensemble of the last k chunks (ACT).
+"""
 
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections import deque
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal, get_args
 
@@ -137,8 +143,19 @@ class Policy:
         orientation); make the env with the same `rotation_action`."""
         return self.config.rotation_action
 
+    @property
+    def action_chunk(self) -> int:
+        """k, the actions the head predicts per observation (`model.action_chunk`; 1: the paper)."""
+        return self.model.cfg.action_chunk
+
+    @property
+    def chunk_weight_m(self) -> float:
+        """m of the temporal ensemble's weights exp(−m · i) (`model.chunk_weight_m`)."""
+        return self.model.cfg.chunk_weight_m
+
     def act(self, obs: Mapping[str, Any], mode: Mode = "onboard") -> np.ndarray:
-        """Actions for one observation or a batch, in the env's format.
+        """Actions for one observation or a batch, in the env's format; for a chunked head the
+        chunk's first action (stateless: a `ChunkFollower` ensembles the chunks over the steps).
 
         Args:
             obs: the env's observation dict: `image` (H, W, 3) uint8, `goal` (7,), `task` (4,),
@@ -155,6 +172,25 @@ class Policy:
             ConfigError: an unknown mode, or a mode whose encoder the policy's regime did not train.
             ObservationError: a missing key or a wrongly shaped array.
         """
+        return self._act(obs, mode, chunk=False)
+
+    def act_chunk(self, obs: Mapping[str, Any], mode: Mode = "onboard") -> np.ndarray:
+        """The head's whole chunk for one observation or a batch, each action in the env's format.
+
+        Args:
+            obs, mode: as for `act`.
+
+        Returns:
+            `(k, 8)` float32, or `(B, k, 8)` for a batch, k = `action_chunk`: slot j is the action
+            for j steps after the observation's (slot 0 is `act`'s), each as `act` returns one.
+
+        Raises:
+            ConfigError, ObservationError: as `act`.
+        """
+        return self._act(obs, mode, chunk=True)
+
+    def _act(self, obs: Mapping[str, Any], mode: Mode, chunk: bool) -> np.ndarray:
+        """`act` (`chunk` False) or `act_chunk`."""
         if mode not in get_args(Mode):
             raise ConfigError(f"mode={mode!r} is not one of {list(get_args(Mode))}")
         trained = self.config.uses_onboard if mode == "onboard" else self.config.uses_privileged
@@ -182,7 +218,8 @@ class Policy:
                 z = encoder.embed(
                     features, model.onboard_goal(inputs), task, model.onboard_state(inputs)
                 )
-            action = model.to_env_action(model.policy(z, model.encode_morph(inputs)))
+            head = model.policy_chunk if chunk else model.policy
+            action = model.to_env_action(head(z, model.encode_morph(inputs)))
         out = action.cpu().numpy().astype(np.float32)
         return out[0] if single else out
 
@@ -233,26 +270,67 @@ def load_policy(
 ENSEMBLE_FILE = "ensemble.json"
 
 
-def combine_actions(actions: np.ndarray) -> np.ndarray:
-    """The ensemble's action from its members' env actions `(M, ..., 8)` → `(..., 8)`.
+def combine_actions(actions: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """One action from several env actions `(M, ..., 8)` → `(..., 8)`: an ensemble's members', or
+    the predictions of several chunks for one step (`temporal_ensemble`).
 
-    xyz and finger are the members' mean. The quaternions are averaged after each is turned to
-    the first member's hemisphere (q and −q are one orientation) and the mean normalised: for
+    xyz and finger are the (weighted) mean. The quaternions are averaged after each is turned to
+    the first one's hemisphere (q and −q are one orientation) and the mean normalised: for
     orientations within a few tens of degrees of each other this is the chordal L2 mean, the
-    rotation nearest all of them (Hartley et al. 2013). With one member it is that member's action.
+    rotation nearest all of them (Hartley et al. 2013). With one action it is that action.
+
+    Args:
+        actions: `(M, ..., 8)` env actions.
+        weights: optional `(M,)` weights >= 0 with a positive sum (normalised here); None: equal.
+
+    Raises:
+        ObservationError: `actions` are not `(M, ..., 8)`, or bad `weights`.
     """
     actions = np.asarray(actions, dtype=np.float32)
     if actions.ndim < 2 or actions.shape[-1] != ACTION_DIM:
         raise ObservationError(
             f"combine_actions needs (M, ..., {ACTION_DIM}) actions; got {actions.shape}"
         )
+    if weights is not None:
+        weights = np.asarray(weights, dtype=np.float64)
+        if weights.shape != actions.shape[:1] or not np.all(weights >= 0) or weights.sum() <= 0:
+            raise ObservationError(
+                f"combine_actions needs {actions.shape[0]} weights >= 0 with a positive sum; "
+                f"got {weights.tolist()}"
+            )
     quats = actions[..., ACTION_QUAT]
     signs = np.where(np.sum(quats * quats[:1], axis=-1, keepdims=True) < 0, -1.0, 1.0)
-    quat = np.mean(quats * signs, axis=0)
+    if weights is None:
+        quat = np.mean(quats * signs, axis=0)
+        out = np.mean(actions, axis=0)
+    else:
+        quat = np.average(quats * signs, axis=0, weights=weights)
+        out = np.average(actions, axis=0, weights=weights)
     quat /= np.maximum(np.linalg.norm(quat, axis=-1, keepdims=True), 1e-8)
-    out = np.mean(actions, axis=0)
     out[..., ACTION_QUAT] = quat
     return out.astype(np.float32)
+
+
+def temporal_ensemble(chunks: np.ndarray, m: float) -> np.ndarray:
+    """ACT's temporal ensemble (Zhao et al. 2023): this step's action from the last n chunks.
+
+    Args:
+        chunks: `(n, k, 8)` env-action chunks, oldest first, n <= k, the last made at this step:
+            chunk i, made n − 1 − i steps ago, predicted this step in its slot n − 1 − i.
+        m: the weight of the prediction of chunk i is exp(−m · i) (i = 0 the oldest).
+
+    Returns:
+        `(8,)`: `combine_actions` of the n predictions for this step with those weights.
+    """
+    chunks = np.asarray(chunks, dtype=np.float32)
+    n = len(chunks)
+    if chunks.ndim != 3 or not 1 <= n <= chunks.shape[1] or chunks.shape[-1] != ACTION_DIM:
+        raise ObservationError(
+            f"temporal_ensemble needs (n, k, {ACTION_DIM}) chunks with 1 <= n <= k; "
+            f"got {chunks.shape}"
+        )
+    predictions = chunks[np.arange(n), n - 1 - np.arange(n)]  # (n, 8)
+    return combine_actions(predictions, np.exp(-m * np.arange(n)))
 
 
 class PolicyEnsemble:
@@ -261,8 +339,9 @@ class PolicyEnsemble:
     closed loop by more than their training losses do (docs/results.md), and an average of their
     actions keeps what they agree on.
 
-    The members must act alike: the same image size, rotation action and regime. `stats`,
-    `config` and `rotation_action` are the first member's; `step` the smallest.
+    The members must act alike: the same image size, rotation action, regime and action chunk
+    (`model.action_chunk` and `chunk_weight_m`). `stats`, `config` and `rotation_action` are the
+    first member's; `step` the smallest.
     """
 
     def __init__(self, members: list[Policy]) -> None:
@@ -274,6 +353,8 @@ class PolicyEnsemble:
                 ("image size", first.stats.image_size, m.stats.image_size),
                 ("rotation_action", first.rotation_action, m.rotation_action),
                 ("regime", first.config.regime, m.config.regime),
+                ("model.action_chunk", first.action_chunk, m.action_chunk),
+                ("model.chunk_weight_m", first.chunk_weight_m, m.chunk_weight_m),
             ):
                 if a != b:
                     raise ConfigError(
@@ -298,9 +379,90 @@ class PolicyEnsemble:
     def rotation_action(self) -> str:
         return self.members[0].rotation_action
 
+    @property
+    def action_chunk(self) -> int:
+        return self.members[0].action_chunk
+
+    @property
+    def chunk_weight_m(self) -> float:
+        return self.members[0].chunk_weight_m
+
     def act(self, obs: Mapping[str, Any], mode: Mode = "onboard") -> np.ndarray:
         """`Policy.act` of every member on `obs`, combined: `(8,)` or `(B, 8)`."""
         return combine_actions(np.stack([m.act(obs, mode) for m in self.members]))
+
+    def act_chunk(self, obs: Mapping[str, Any], mode: Mode = "onboard") -> np.ndarray:
+        """`Policy.act_chunk` of every member on `obs`, combined slot by slot: `(k, 8)` or
+        `(B, k, 8)`."""
+        return combine_actions(np.stack([m.act_chunk(obs, mode) for m in self.members]))
+
+
+class ChunkFollower:
+    """Executes a chunked policy's temporal ensemble (ACT) in `n_slots` envs stepped together.
+
+    Each call of `act` is the next step of the episode in each of its slots: it asks the policy
+    for a chunk per slot and returns, per slot, `temporal_ensemble` of the last k chunks that slot
+    received (fewer at an episode's start), weights exp(−m · i) with m the policy's
+    `chunk_weight_m`. Call `reset(slot)` when a slot's episode starts. For k = 1 it is
+    `policy.act`, unchanged and without state. Beyond the paper.
+
+    Args:
+        policy: a `Policy` or `PolicyEnsemble`.
+        n_slots: the envs it follows.
+    """
+
+    def __init__(self, policy: Policy | PolicyEnsemble, n_slots: int) -> None:
+        if not isinstance(n_slots, int) or n_slots < 1:
+            raise ConfigError(f"n_slots={n_slots!r} must be an integer >= 1")
+        self.policy = policy
+        self.k = policy.action_chunk
+        self.m = policy.chunk_weight_m
+        self._chunks: list[deque[np.ndarray]] = [deque(maxlen=self.k) for _ in range(n_slots)]
+
+    @property
+    def n_slots(self) -> int:
+        """The envs it follows."""
+        return len(self._chunks)
+
+    def reset(self, slot: int) -> None:
+        """Forget the chunks of `slot` (its env starts an episode)."""
+        self._chunks[slot].clear()
+
+    def act(
+        self, obs: Mapping[str, Any], slots: Sequence[int] | int, mode: Mode = "onboard"
+    ) -> np.ndarray:
+        """The actions of this step for the envs `slots`.
+
+        Args:
+            obs: a batch of observations, row r that of env `slots[r]`; or one observation when
+                `slots` is one int.
+            slots: the slots (distinct) the rows belong to, or one slot.
+            mode: `onboard` or `privileged`, as for `Policy.act`.
+
+        Returns:
+            `(len(slots), 8)` env actions, or `(8,)` for one slot given as an int.
+        """
+        if self.k == 1:
+            return np.asarray(self.policy.act(obs, mode))
+        if isinstance(slots, int):
+            return self.follow(self.policy.act_chunk(obs, mode)[None], [slots])[0]
+        return self.follow(self.policy.act_chunk(obs, mode), slots)
+
+    def follow(self, chunks: np.ndarray, slots: Sequence[int]) -> np.ndarray:
+        """Take the chunks `(len(slots), k, 8)` made at this step and return this step's
+        ensembled actions `(len(slots), 8)` (what `act` does after asking the policy)."""
+        chunks = np.asarray(chunks, dtype=np.float32)
+        if chunks.shape != (len(slots), self.k, ACTION_DIM) or len(set(slots)) != len(slots):
+            raise ObservationError(
+                f"follow needs one chunk ({self.k}, {ACTION_DIM}) per distinct slot; got chunks "
+                f"{chunks.shape} for slots {list(slots)}"
+            )
+        out = np.empty((len(slots), ACTION_DIM), dtype=np.float32)
+        for row, slot in enumerate(slots):
+            history = self._chunks[slot]
+            history.append(chunks[row])
+            out[row] = temporal_ensemble(np.stack(history), self.m)
+        return out
 
 
 def write_ensemble(out: str | Path, members: list[str | Path]) -> Path:

@@ -153,9 +153,9 @@ class Normalizer(torch.nn.Module):
         return self._standardise("goal", x)
 
     def action(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, 8) env actions → the model's target space (quaternion untouched)."""
+        """(..., 8) env actions → the model's target space (quaternion untouched)."""
         return self._standardise("action", x)
 
     def unaction(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, 8) model outputs → env actions (quaternion untouched)."""
+        """(..., 8) model outputs → env actions (quaternion untouched)."""
         return x * self.get_buffer("action_std") + self.get_buffer("action_mean")

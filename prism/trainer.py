@@ -205,6 +205,8 @@ class Trainer:
             raise ConfigError(f"eval_every={eval_every} must be >= 0")
         if not isinstance(dataset, PrismDataset):
             dataset = PrismDataset(dataset, load_images=self.cfg.uses_onboard)
+        # samples carry the next actions of their episode (gathered per batch) for a chunked head
+        dataset = dataset.with_action_chunk(self.cfg.model.action_chunk)
         torch.set_num_threads(self.cfg.num_threads or default_threads(self.cfg.num_workers))
         out = self.cfg.out
         out.mkdir(parents=True, exist_ok=True)
@@ -351,6 +353,12 @@ class Trainer:
         for module in (model.privileged_encoder, model.morph_encoder, model.head):
             module.requires_grad_(not frozen)
         use_amp = cfg.amp and self.device.type == "cuda"
+        chunked = model.cfg.action_chunk > 1  # the samples hold k labels; the head predicts k
+        if chunked and "action_chunk" not in batch:
+            raise DatasetError(
+                f"model.action_chunk={model.cfg.action_chunk} needs batches with action_chunk "
+                f"labels: PrismDataset(..., action_chunk={model.cfg.action_chunk})"
+            )
         if cfg.rotation_action == "target":
             batch = with_target_rotation(dict(batch))
         inputs = model.prepare(batch)
@@ -361,17 +369,19 @@ class Trainer:
                 z_m = model.encode_morph(inputs)
                 z_p = model.encode_privileged(inputs) if privileged else None
             z_r = model.encode_onboard(inputs) if onboard else None
-            pred_r = model.policy(z_r, z_m) if z_r is not None else None
-            pred_p = model.policy(z_p, z_m) if z_p is not None and not frozen else None
-        target = inputs["action"]
+            head = model.policy_chunk if chunked else model.policy
+            pred_r = head(z_r, z_m) if z_r is not None else None
+            pred_p = head(z_p, z_m) if z_p is not None and not frozen else None
+        target = inputs["action_chunk"] if chunked else inputs["action"]  # (B, k, 8) or (B, 8)
+        mask = inputs["action_chunk_mask"] if chunked else None
         terms: dict[str, torch.Tensor] = {}
         if pred_r is not None:
-            terms["bc_onboard"] = bc_loss(pred_r.float(), target, cfg.weight_rotation)
+            terms["bc_onboard"] = bc_loss(pred_r.float(), target, cfg.weight_rotation, mask)
         if z_r is not None and model.state_head is not None:
             state = model.predict_state(z_r.float(), z_m.float())
             terms["state"] = (state - model.state_target(inputs)).square().mean()
         if pred_p is not None:
-            terms["bc_privileged"] = bc_loss(pred_p.float(), target, cfg.weight_rotation)
+            terms["bc_privileged"] = bc_loss(pred_p.float(), target, cfg.weight_rotation, mask)
         if z_r is not None and z_p is not None:
             z_r, z_p = z_r.float(), z_p.float()
             stop = "privileged" if frozen else cfg.stop_gradient

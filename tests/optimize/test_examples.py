@@ -1,5 +1,6 @@
 """The notebook-style example runs top to bottom, as a script, at its own (tiny) sizes."""
 
+import dataclasses
 import json
 import os
 import re
@@ -183,3 +184,15 @@ def test_manipulation_arms_and_scales():
     }
     assert (more["perturb_frames"], module.ARMS[module.DEFAULT_ARM]["perturb_frames"]) == (96, 32)
     assert module.arm_config("perturb96-all-target-3x", scale, 0, Path("x")) == base
+
+
+def test_manipulation_chunk_arm_is_the_default_arm_with_chunks():
+    """`perturb-all-target-3x-chunk8`: the default arm's data and training, a head of 8 actions."""
+    module = _load_manip()
+    scale = module.SCALES["medium"]
+    base = module.arm_config(module.DEFAULT_ARM, scale, 0, Path("x"))
+    chunk = module.arm_config("perturb-all-target-3x-chunk8", scale, 0, Path("x"))
+    assert (chunk.model.action_chunk, base.model.action_chunk) == (8, 1)
+    assert chunk == dataclasses.replace(base, model=dataclasses.replace(base.model, action_chunk=8))
+    fields = module.ARMS["perturb-all-target-3x-chunk8"]
+    assert {k: v for k, v in fields.items() if k != "model"} == module.ARMS[module.DEFAULT_ARM]
