@@ -428,19 +428,23 @@ def main(args: Args) -> dict[str, Any]:
         for seed in args.seeds:
             cfg, train_s = trained(arm, seed, root, scale, folders, args.workers)
             runs.append((cfg, train_s))
-            # an averaged run is also scored with its optimiser's weights: the same training
-            for weights in ("auto", "raw") if cfg.ema_decay else ("auto",):
+            # an averaged run is also scored with its optimiser's weights, a chunked one with
+            # each chunk's first action only: the same training, acting otherwise
+            variants: list[dict[str, str]] = [{}]
+            variants += [{"weights": "raw"}] if cfg.ema_decay else []
+            variants += [{"chunk_execute": "first"}] if cfg.model.action_chunk > 1 else []
+            for variant in variants:
                 row = {
-                    "arm": arm if weights == "auto" else f"{arm}@{weights}",
+                    "arm": "@".join([arm, *variant.values()]),
                     "seed": seed,
-                    "config": ARMS[arm] | ({} if weights == "auto" else {"weights": weights}),
+                    "config": ARMS[arm] | variant,
                     "demonstrations_per_task": scale.episodes,
                     "steps": cfg.steps,
                     "collect_min": collect_s / 60,
                     "train_min": train_s / 60,
                     "policy": str(cfg.out),
                 }
-                rows.append(scored_row(row, cfg.out, dataclasses.replace(evals, weights=weights)))
+                rows.append(scored_row(row, cfg.out, dataclasses.replace(evals, **variant)))
         if args.ensemble and len(runs) > 1:  # the seeds' networks acting together
             seeds = "+".join(str(s) for s in args.seeds)
             out = root / f"{arm}-ensemble-s{seeds.replace('+', '-')}"

@@ -100,6 +100,7 @@ def _run_batch(
     envs_per_worker: int,
     precision: str = "float32",
     weights: str = "auto",
+    chunk_execute: str = "ensemble",
 ) -> list[tuple[int, bool, int, dict[str, float], dict[str, float]]]:
     """Episodes ``seeds`` on ``envs_per_worker`` envs stepped together.
 
@@ -134,7 +135,7 @@ def _run_batch(
     )
     envs = vec.envs
     experts = [morphgym.make_expert(e) for e in envs] if mode == "expert" else None
-    follower = None if policy is None else ChunkFollower(policy, n)
+    follower = None if policy is None else ChunkFollower(policy, n, chunk_execute)  # type: ignore[arg-type]  # a checked str
     queue = list(seeds)
     out: list[tuple[int, bool, int, dict[str, float], dict[str, float]]] = []
     slots: list[dict[str, Any] | None] = [None] * n
@@ -220,6 +221,10 @@ class EvalConfig:
         weights: ``auto`` (a run's moving average of its weights where it kept one,
             ``PRISMConfig.ema_decay``), ``raw`` (the optimiser's weights) or ``ema``; see
             ``prism.load_policy``.
+        chunk_execute: for a policy whose head predicts action chunks (``model.action_chunk``
+            > 1): ``ensemble`` (the temporal ensemble of its last chunks, ACT) or ``first`` (each
+            step's chunk's first action: the chunk only a training target); see
+            ``prism.ChunkFollower``. No effect on a one-action policy.
 
     On a command line (``magic optimize --eval.workers 2``, :class:`optimize.search.SearchConfig`)
     the last five are flags, each also under its own name (``--workers``, as before the search
@@ -247,8 +252,13 @@ class EvalConfig:
         flag("the policy's image convolutions; bfloat16 is faster on CPUs with it", "precision"),
     ] = "float32"
     weights: tyro.conf.Suppress[Literal["auto", "raw", "ema"]] = "auto"
+    chunk_execute: tyro.conf.Suppress[Literal["ensemble", "first"]] = "ensemble"
 
     def __post_init__(self) -> None:
+        if self.chunk_execute not in ("ensemble", "first"):
+            raise EvaluationError(
+                f"chunk_execute {self.chunk_execute!r} is not 'ensemble' or 'first'"
+            )
         if self.weights not in ("auto", "raw", "ema"):
             raise EvaluationError(f"weights {self.weights!r} is not 'auto', 'raw' or 'ema'")
         if self.mode not in ("onboard", "privileged", "expert"):
@@ -314,7 +324,15 @@ def evaluate(
     path = None if policy is None else str(policy)
     args = (path, mode, design, task)
     calls = [
-        (*args, c, cfg.image_size, cfg.envs_per_worker, cfg.precision, cfg.weights)
+        (
+            *args,
+            c,
+            cfg.image_size,
+            cfg.envs_per_worker,
+            cfg.precision,
+            cfg.weights,
+            cfg.chunk_execute,
+        )
         for c in (seeds[i::workers] for i in range(workers))
         if c
     ]

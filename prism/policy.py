@@ -397,6 +397,10 @@ class PolicyEnsemble:
         return combine_actions(np.stack([m.act_chunk(obs, mode) for m in self.members]))
 
 
+ChunkExecute = Literal["ensemble", "first"]
+"""How a `ChunkFollower` executes a chunked head: ACT's temporal ensemble, or slot 0 only."""
+
+
 class ChunkFollower:
     """Executes a chunked policy's temporal ensemble (ACT) in `n_slots` envs stepped together.
 
@@ -409,12 +413,19 @@ class ChunkFollower:
     Args:
         policy: a `Policy` or `PolicyEnsemble`.
         n_slots: the envs it follows.
+        execute: `ensemble` (the temporal ensemble, ACT) or `first`: each step executes slot 0 of
+            the chunk made at it, `policy.act`, so the chunk served only as a training target.
     """
 
-    def __init__(self, policy: Policy | PolicyEnsemble, n_slots: int) -> None:
+    def __init__(
+        self, policy: Policy | PolicyEnsemble, n_slots: int, execute: ChunkExecute = "ensemble"
+    ) -> None:
         if not isinstance(n_slots, int) or n_slots < 1:
             raise ConfigError(f"n_slots={n_slots!r} must be an integer >= 1")
+        if execute not in get_args(ChunkExecute):
+            raise ConfigError(f"execute={execute!r} is not one of {list(get_args(ChunkExecute))}")
         self.policy = policy
+        self.execute = execute
         self.k = policy.action_chunk
         self.m = policy.chunk_weight_m
         self._chunks: list[deque[np.ndarray]] = [deque(maxlen=self.k) for _ in range(n_slots)]
@@ -442,7 +453,7 @@ class ChunkFollower:
         Returns:
             `(len(slots), 8)` env actions, or `(8,)` for one slot given as an int.
         """
-        if self.k == 1:
+        if self.k == 1 or self.execute == "first":
             return np.asarray(self.policy.act(obs, mode))
         if isinstance(slots, int):
             return self.follow(self.policy.act_chunk(obs, mode)[None], [slots])[0]

@@ -358,16 +358,20 @@ def test_sources_agree_with_morphgym() -> None:
     assert PERTURBED == SOURCE and RELABELLED in SOURCES
 
 
-def test_evaluator_follows_a_chunked_policy(chunk_runs: dict[str, Path]) -> None:
+@pytest.mark.parametrize("execute", ["ensemble", "first"])
+def test_evaluator_follows_a_chunked_policy(chunk_runs: dict[str, Path], execute: str) -> None:
     """Two reach episodes in one env slot: the evaluator's outcomes are those of a hand-rolled
-    loop with a `ChunkFollower` reset at each episode start."""
+    loop with a `ChunkFollower` reset at each episode start; with `chunk_execute="first"` those
+    of `policy.act`, each step's chunk's first action."""
     import gymnasium as gym  # the simulator joins only here: prism's tests run without it
 
     import morphgym
     from optimize.evaluate import evaluate
 
     run = chunk_runs["k4"]
-    result = evaluate(str(run), None, "reach", episodes=2, image_size=32, envs_per_worker=1)
+    result = evaluate(
+        str(run), None, "reach", 2, image_size=32, envs_per_worker=1, chunk_execute=execute
+    )
     policy = load_policy(run)
     env = gym.make(
         morphgym.ENV_IDS["reach"], morph=None, image_size=32, rotation_action=policy.rotation_action
@@ -379,10 +383,26 @@ def test_evaluator_follows_a_chunked_policy(chunk_runs: dict[str, Path]) -> None
         follower.reset(0)
         n, done = 0, False
         while not done:
-            obs, _, terminated, truncated, info = env.step(follower.act(obs, 0))
+            action = follower.act(obs, 0) if execute == "ensemble" else policy.act(obs)
+            obs, _, terminated, truncated, info = env.step(action)
             n, done = n + 1, terminated or truncated
         finals.append({k: float(v) for k, v in info["terms"].items()})
         steps.append(n)
     env.close()
     assert result.seeds == (0, 1) and result.steps == tuple(steps)
     assert result.final == tuple(finals)
+
+
+def test_first_execution_is_the_chunks_first_action(chunk_runs: dict[str, Path]) -> None:
+    """`execute="first"` acts with slot 0 of each step's chunk, without history: `policy.act`;
+    the temporal ensemble differs from it once there is a history; a bad value is refused."""
+    policy = load_policy(chunk_runs["k4"])
+    first, ensembled = ChunkFollower(policy, 1, "first"), ChunkFollower(policy, 1)
+    differs = False
+    for seed in range(3):
+        obs = random_observation(seed=seed)
+        np.testing.assert_array_equal(first.act(obs, 0), policy.act(obs))
+        differs |= not np.allclose(ensembled.act(obs, 0), policy.act(obs))
+    assert differs
+    with pytest.raises(ConfigError, match="execute='last'"):
+        ChunkFollower(policy, 1, "last")  # type: ignore[arg-type]
