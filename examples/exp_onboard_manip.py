@@ -13,7 +13,9 @@ contact, morphgym.perturb) and more optimiser steps. ``--seeds 0 1`` adds traini
 close on training seeds 0, 1 and 2 (docs/results.md, "Perturbed frames on the manipulation tasks").
 ``--insert-tol 0.03`` collects place with the expert's early release (π_P places; π_R lower).
 An arm with ``ema_decay`` is scored twice, with its moving average and with its optimiser weights
-(row ``<arm>@raw``, the same training). The ``DERIVED`` arms continue another arm's run: a DAgger
+(row ``<arm>@raw``, the same training); an arm with ``model.action_chunk`` > 1 three times: with
+ACT's temporal ensemble, with each chunk's first action (``<arm>@first``) and with an ensemble
+favouring the newer chunks (``<arm>@m-0.5``). The ``DERIVED`` arms continue another arm's run: a DAgger
 round on pick, place and close (``*-dagger``), and the same fine-tuning on the expert data alone
 (``*-finetune``, its control). ``--ensemble`` also scores each arm's training seeds acting as one
 network (row ``<arm>+ensemble``: their actions averaged, ``prism.PolicyEnsemble``).
@@ -251,6 +253,9 @@ DERIVED: dict[str, dict[str, Any]] = {
 }
 for _name, _fields in DERIVED.items():  # the start's data and training fields, then its own
     ARMS[_name] = ARMS[_fields["start"]] | _fields
+#: m of the temporal ensemble that a chunked arm is also scored with (weights exp(−m · i), i = 0
+#: the oldest of the last k predictions): −0.5 weighs the newest 1, the one before 0.61, … 0.03.
+CHUNK_M_NEWER = -0.5
 #: The configuration the project runs (magic run's quick preset on these four tasks).
 DEFAULT_ARM = "perturb-all-target-3x"
 
@@ -429,13 +434,16 @@ def main(args: Args) -> dict[str, Any]:
             cfg, train_s = trained(arm, seed, root, scale, folders, args.workers)
             runs.append((cfg, train_s))
             # an averaged run is also scored with its optimiser's weights, a chunked one with
-            # each chunk's first action only: the same training, acting otherwise
-            variants: list[dict[str, str]] = [{}]
-            variants += [{"weights": "raw"}] if cfg.ema_decay else []
-            variants += [{"chunk_execute": "first"}] if cfg.model.action_chunk > 1 else []
-            for variant in variants:
+            # each chunk's first action only and with an ensemble favouring the newer chunks:
+            # the same training, acting otherwise (row "<arm>@raw", "@first", "@m-0.5")
+            variants: list[tuple[str, dict[str, Any]]] = [("", {})]
+            variants += [("@raw", {"weights": "raw"})] if cfg.ema_decay else []
+            if cfg.model.action_chunk > 1:
+                variants += [("@first", {"chunk_execute": "first"})]
+                variants += [(f"@m{CHUNK_M_NEWER:g}", {"chunk_m": CHUNK_M_NEWER})]
+            for suffix, variant in variants:
                 row = {
-                    "arm": "@".join([arm, *variant.values()]),
+                    "arm": arm + suffix,
                     "seed": seed,
                     "config": ARMS[arm] | variant,
                     "demonstrations_per_task": scale.episodes,

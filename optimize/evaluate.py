@@ -101,6 +101,7 @@ def _run_batch(
     precision: str = "float32",
     weights: str = "auto",
     chunk_execute: str = "ensemble",
+    chunk_m: float | None = None,
 ) -> list[tuple[int, bool, int, dict[str, float], dict[str, float]]]:
     """Episodes ``seeds`` on ``envs_per_worker`` envs stepped together.
 
@@ -135,7 +136,7 @@ def _run_batch(
     )
     envs = vec.envs
     experts = [morphgym.make_expert(e) for e in envs] if mode == "expert" else None
-    follower = None if policy is None else ChunkFollower(policy, n, chunk_execute)  # type: ignore[arg-type]  # a checked str
+    follower = None if policy is None else ChunkFollower(policy, n, chunk_execute, chunk_m)  # type: ignore[arg-type]  # a checked str
     queue = list(seeds)
     out: list[tuple[int, bool, int, dict[str, float], dict[str, float]]] = []
     slots: list[dict[str, Any] | None] = [None] * n
@@ -225,6 +226,9 @@ class EvalConfig:
             > 1): ``ensemble`` (the temporal ensemble of its last chunks, ACT) or ``first`` (each
             step's chunk's first action: the chunk only a training target); see
             ``prism.ChunkFollower``. No effect on a one-action policy.
+        chunk_m: the temporal ensemble's m in place of the policy's ``model.chunk_weight_m``
+            (weights exp(−m · i), i = 0 the oldest prediction: m < 0 favours the newer ones);
+            None: the policy's.
 
     On a command line (``magic optimize --eval.workers 2``, :class:`optimize.search.SearchConfig`)
     the last five are flags, each also under its own name (``--workers``, as before the search
@@ -253,8 +257,11 @@ class EvalConfig:
     ] = "float32"
     weights: tyro.conf.Suppress[Literal["auto", "raw", "ema"]] = "auto"
     chunk_execute: tyro.conf.Suppress[Literal["ensemble", "first"]] = "ensemble"
+    chunk_m: tyro.conf.Suppress[float | None] = None
 
     def __post_init__(self) -> None:
+        if self.chunk_m is not None and not math.isfinite(self.chunk_m):
+            raise EvaluationError(f"chunk_m {self.chunk_m!r} is not a finite number")
         if self.chunk_execute not in ("ensemble", "first"):
             raise EvaluationError(
                 f"chunk_execute {self.chunk_execute!r} is not 'ensemble' or 'first'"
@@ -332,6 +339,7 @@ def evaluate(
             cfg.precision,
             cfg.weights,
             cfg.chunk_execute,
+            cfg.chunk_m,
         )
         for c in (seeds[i::workers] for i in range(workers))
         if c

@@ -315,9 +315,10 @@ def cached_evaluation(
     stamp is its members') on ``design`` and ``task``,
     kept beside the policy: ``<policy>/evals/<stem>_<mode>_<episodes>_<seed>.json`` (``stem`` names
     the design, and the task where there are several; ``_raw`` or ``_ema`` follows the mode when
-    ``config.weights`` names them, ``_first`` when ``config.chunk_execute`` is ``first``), with
-    the size and modification time of the policy's ``checkpoint.pt``. A later call for the same
-    checkpoint reads the file back; one for a retrained policy evaluates afresh.
+    ``config.weights`` names them, ``_first`` when ``config.chunk_execute`` is ``first``,
+    ``_m<m>`` for a ``config.chunk_m``), with the size and modification time of the policy's
+    ``checkpoint.pt``. A later call for the same checkpoint reads the file back; one for a
+    retrained policy evaluates afresh.
     """
     from prism.policy import ensemble_members
 
@@ -328,6 +329,7 @@ def cached_evaluation(
     stamp = stamp if members else stamp[0]
     weights = "" if config.weights == "auto" else f"_{config.weights}"
     weights += "" if config.chunk_execute == "ensemble" else f"_{config.chunk_execute}"
+    weights += "" if config.chunk_m is None else f"_m{config.chunk_m:g}"
     cache = policy / "evals" / f"{stem}_{config.mode}{weights}_{config.episodes}_{config.seed}.json"
     if cache.exists():
         saved = json.loads(cache.read_text())

@@ -34,6 +34,11 @@ def _check_choice(name: str, value: object, choices: object) -> None:
         raise ConfigError(f"{name}={value!r} is not one of {list(valid)}")
 
 
+def _finite(value: object) -> bool:
+    """`value` is a finite real number (not a bool)."""
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def _check_positive(name: str, value: float, *, allow_zero: bool = False) -> None:
     if not (value >= 0 if allow_zero else value > 0):
         bound = ">= 0" if allow_zero else "> 0"
@@ -89,8 +94,8 @@ class ModelConfig:
     policy in closed loop."""
     chunk_weight_m: float = 0.01
     """Temporal ensembling of the chunks (`action_chunk` > 1): the k predictions made for one
-    step, oldest first, weigh exp(−m · i) (ACT: m = 0.01); 0 = equal weights, larger m favours
-    the older predictions. Beyond the paper."""
+    step, oldest first, weigh exp(−m · i) (ACT: m = 0.01); 0 = equal weights, m > 0 favours
+    the older predictions, m < 0 the newer ones. Beyond the paper."""
 
     def __post_init__(self) -> None:
         _check_choice("model.image_encoder", self.image_encoder, ImageEncoderName)
@@ -101,10 +106,10 @@ class ModelConfig:
                 "observation; 1 = the paper's single action)"
             )
         m = self.chunk_weight_m
-        if isinstance(m, bool) or not isinstance(m, int | float) or not 0.0 <= m < math.inf:
+        if not _finite(m):
             raise ConfigError(
-                f"model.chunk_weight_m={m!r} must be a finite number >= 0 (the temporal "
-                "ensemble's exp(-m·i) weights; ACT uses 0.01)"
+                f"model.chunk_weight_m={m!r} must be a finite number (the temporal ensemble's "
+                "exp(-m·i) weights, i = 0 the oldest; ACT uses 0.01)"
             )
         for name in ("state_head", "onboard_state"):
             keys = tuple(getattr(self, name))

@@ -407,7 +407,7 @@ class ChunkFollower:
     Each call of `act` is the next step of the episode in each of its slots: it asks the policy
     for a chunk per slot and returns, per slot, `temporal_ensemble` of the last k chunks that slot
     received (fewer at an episode's start), weights exp(−m · i) with m the policy's
-    `chunk_weight_m`. Call `reset(slot)` when a slot's episode starts. For k = 1 it is
+    `chunk_weight_m` or `m`. Call `reset(slot)` when a slot's episode starts. For k = 1 it is
     `policy.act`, unchanged and without state. Beyond the paper.
 
     Args:
@@ -415,19 +415,27 @@ class ChunkFollower:
         n_slots: the envs it follows.
         execute: `ensemble` (the temporal ensemble, ACT) or `first`: each step executes slot 0 of
             the chunk made at it, `policy.act`, so the chunk served only as a training target.
+        m: the ensemble's m in place of the policy's (any finite number: m < 0 favours the newer
+            predictions); None: the policy's `chunk_weight_m`.
     """
 
     def __init__(
-        self, policy: Policy | PolicyEnsemble, n_slots: int, execute: ChunkExecute = "ensemble"
+        self,
+        policy: Policy | PolicyEnsemble,
+        n_slots: int,
+        execute: ChunkExecute = "ensemble",
+        m: float | None = None,
     ) -> None:
         if not isinstance(n_slots, int) or n_slots < 1:
             raise ConfigError(f"n_slots={n_slots!r} must be an integer >= 1")
         if execute not in get_args(ChunkExecute):
             raise ConfigError(f"execute={execute!r} is not one of {list(get_args(ChunkExecute))}")
+        if m is not None and not (isinstance(m, int | float) and np.isfinite(m)):
+            raise ConfigError(f"m={m!r} must be a finite number or None (the policy's)")
         self.policy = policy
         self.execute = execute
         self.k = policy.action_chunk
-        self.m = policy.chunk_weight_m
+        self.m = policy.chunk_weight_m if m is None else float(m)
         self._chunks: list[deque[np.ndarray]] = [deque(maxlen=self.k) for _ in range(n_slots)]
 
     @property

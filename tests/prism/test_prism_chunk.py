@@ -51,12 +51,13 @@ def _turn(angle: float) -> np.ndarray:
         ({"action_chunk": 0}, r"model.action_chunk=0 must be an integer >= 1"),
         ({"action_chunk": 2.5}, r"model.action_chunk=2.5 must be an integer >= 1"),
         ({"action_chunk": True}, r"model.action_chunk=True must be an integer >= 1"),
-        ({"chunk_weight_m": -0.1}, r"model.chunk_weight_m=-0.1 must be a finite number >= 0"),
-        ({"chunk_weight_m": math.nan}, r"model.chunk_weight_m=nan must be a finite number >= 0"),
+        ({"chunk_weight_m": math.inf}, r"model.chunk_weight_m=inf must be a finite number"),
+        ({"chunk_weight_m": math.nan}, r"model.chunk_weight_m=nan must be a finite number"),
+        ({"chunk_weight_m": True}, r"model.chunk_weight_m=True must be a finite number"),
     ],
 )
 def test_bad_chunk_options_are_refused(fields: dict, message: str) -> None:
-    """A chunk length below 1 or not an integer, or a negative or NaN m, names the value."""
+    """A chunk length below 1 or not an integer, or an infinite or NaN m, names the value."""
     with pytest.raises(ConfigError, match=message):
         ModelConfig(**fields)
 
@@ -406,3 +407,26 @@ def test_first_execution_is_the_chunks_first_action(chunk_runs: dict[str, Path])
     assert differs
     with pytest.raises(ConfigError, match="execute='last'"):
         ChunkFollower(policy, 1, "last")  # type: ignore[arg-type]
+
+
+def test_follower_m_overrides_the_policys_and_negative_m_favours_the_newest(
+    chunk_runs: dict[str, Path],
+) -> None:
+    """`ChunkFollower(m=...)` ensembles with that m, not the policy's; a very negative m gives
+    the newest chunk's prediction, a very positive one the oldest's; a non-finite m is refused."""
+    policy = load_policy(chunk_runs["k4"])
+    follower = ChunkFollower(policy, 1, m=-0.5)
+    chunks = []
+    for seed in range(3):
+        obs = random_observation(seed=seed)
+        chunks.append(policy.act_chunk(obs))
+        expected = temporal_ensemble(np.stack(chunks), -0.5)
+        np.testing.assert_allclose(follower.act(obs, 0), expected, atol=1e-6)
+    stack = np.stack(chunks)  # (3, 4, 8): chunk i predicted this step in its slot 2 - i
+    for m, prediction in ((-50.0, stack[2, 0]), (50.0, stack[0, 2])):
+        action = temporal_ensemble(stack, m)
+        linear = [0, 1, 2, 7]  # xyz, finger; the quaternion up to its sign (q and -q are one)
+        np.testing.assert_allclose(action[linear], prediction[linear], atol=1e-5)
+        assert abs(float(np.dot(action[3:7], prediction[3:7]))) == pytest.approx(1.0, abs=1e-5)
+    with pytest.raises(ConfigError, match="m=nan must be a finite number"):
+        ChunkFollower(policy, 1, m=math.nan)
