@@ -114,6 +114,24 @@ def test_onboard_manipulation_experiment_writes_its_results(tmp_path):
         "| perturb-32-target+ensemble | 0+1 | 20 |"
         in (tmp_path / "results" / "ensemble.md").read_text()
     )
+    # a chunked arm: one training, scored with the temporal ensemble, the first action, m = -0.5
+    command = [*command[: command.index("--seeds")], "--name", "chunk"]
+    command[command.index("perturb-32-target")] = "perturb-all-target-3x-chunk8"
+    chunked = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+    assert chunked.returncode == 0, chunked.stderr[-3000:]
+    assert chunked.stdout.count("training") == 1
+    rows = json.loads((tmp_path / "results" / "chunk.json").read_text())["rows"]
+    arm = "perturb-all-target-3x-chunk8"
+    assert [r["arm"] for r in rows] == [arm, f"{arm}@first", f"{arm}@m-0.5"]
+    assert len({r["policy"] for r in rows}) == 1  # the same network acting three ways
+    assert [r["config"].get("chunk_execute") for r in rows] == [None, "first", None]
+    assert [r["config"].get("chunk_m") for r in rows] == [None, None, -0.5]
+    evals = sorted(p.name for p in (Path(rows[0]["policy"]) / "evals").glob("human_pick_onboard*"))
+    assert evals == [
+        "human_pick_onboard_2_1000000.json",
+        "human_pick_onboard_first_2_1000000.json",
+        "human_pick_onboard_m-0.5_2_1000000.json",
+    ]
 
 
 def _load_manip():
