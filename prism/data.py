@@ -156,6 +156,12 @@ def _read_episode(group: h5py.Group, where: str, size: int) -> tuple[int, dict[s
     return steps, arrays
 
 
+def _check_chunk(action_chunk: object) -> None:
+    """Refuse an `action_chunk` that is not an integer >= 1, naming it."""
+    if not isinstance(action_chunk, int) or isinstance(action_chunk, bool) or action_chunk < 1:
+        raise ConfigError(f"action_chunk={action_chunk!r} must be an integer >= 1")
+
+
 class PrismDataset(torch.utils.data.Dataset):
     """Every step of every (successful) episode of a dataset, as training samples.
 
@@ -182,8 +188,7 @@ class PrismDataset(torch.utils.data.Dataset):
         successful_only: bool = True,
         action_chunk: int = 1,
     ) -> None:
-        if not isinstance(action_chunk, int) or isinstance(action_chunk, bool) or action_chunk < 1:
-            raise ConfigError(f"action_chunk={action_chunk!r} must be an integer >= 1")
+        _check_chunk(action_chunk)
         self.action_chunk = action_chunk
         self.files = dataset_files(source)
         self.load_images = load_images
@@ -259,8 +264,7 @@ class PrismDataset(torch.utils.data.Dataset):
         that k already, else a shallow copy sharing the arrays (and the image cache)."""
         if action_chunk == self.action_chunk:
             return self
-        if not isinstance(action_chunk, int) or isinstance(action_chunk, bool) or action_chunk < 1:
-            raise ConfigError(f"action_chunk={action_chunk!r} must be an integer >= 1")
+        _check_chunk(action_chunk)
         other = copy.copy(self)
         other.action_chunk = action_chunk
         other._handles, other._images = {}, {}  # each opens its own files
