@@ -18,7 +18,14 @@ ACT's temporal ensemble, with each chunk's first action (``<arm>@first``) and wi
 favouring the newer chunks (``<arm>@m-0.5``). The ``DERIVED`` arms continue another arm's run: a DAgger
 round on pick, place and close (``*-dagger``), and the same fine-tuning on the expert data alone
 (``*-finetune``, its control). ``--ensemble`` also scores each arm's training seeds acting as one
-network (row ``<arm>+ensemble``: their actions averaged, ``prism.PolicyEnsemble``).
+network (row ``<arm>+ensemble``: their actions averaged, ``prism.PolicyEnsemble``). An arm with
+``snapshots`` keeps its weights at that many steps along the training
+(``PRISMConfig.snapshot_every``) and chooses among them by π_R's success on validation episodes
+(seeds from ``--select-seed``, 3·10⁶, apart from the test seeds): rows ``<arm>@best`` (the step
+with the most validation wins over pick, place and close, for every task), ``<arm>@per-task``
+(each task's own best step) and, with several seeds, ``<arm>@per-task-seeds`` (each task's best
+among every seed's steps); the validation rates of every step are in the json and
+``<name>_select.png``.
 
 Time here (2 cores, measured 2026-12-17): ``small`` collects 4 × 300 demonstrations in ~8.5 min
 (once; the perturbed frames ~0.5 min a task more), trains 6000 steps in ~7 min an arm (``*-3x``:
@@ -61,6 +68,7 @@ from prism import (
     PRISMConfig,
     PrismDataset,
     load_policy,
+    snapshots,
     write_ensemble,
 )
 
@@ -230,6 +238,18 @@ ARMS: dict[str, dict[str, Any]] = {
         "steps_factor": 4,
         "ema_decay": 0.999,
     },
+    # the default arm with its weights kept at six steps along the way (every 3000 at small):
+    # the same training, so that its last step is the default arm's network. Each task's network
+    # is then chosen among them by π_R's success on validation episodes (seeds from
+    # --select-seed, never the test seeds): rows "<arm>@best" (one step for every task),
+    # "<arm>@per-task" and, over the training seeds, "<arm>@per-task-seeds"
+    "perturb-all-target-3x-select": {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": TASKS,
+        "steps_factor": 3,
+        "snapshots": 6,
+    },
 }
 #: Arms that continue another arm's run (``start``, trained first when missing) on its data for
 #: the scale's ``steps`` more (a third of the ``-3x`` arms'): one DAgger round on pick, place and
@@ -256,6 +276,9 @@ for _name, _fields in DERIVED.items():  # the start's data and training fields, 
 #: m of the temporal ensemble that a chunked arm is also scored with (weights exp(−m · i), i = 0
 #: the oldest of the last k predictions): −0.5 weighs the newest 1, the one before 0.61, … 0.03.
 CHUNK_M_NEWER = -0.5
+#: First validation episode seed of the snapshot arms' choice: 2·10⁶ seeds DAgger's rollouts and
+#: 10⁶ the test episodes, so 3·10⁶ is apart from both for any episode count below 10⁶.
+SELECT_SEED = 3_000_000
 #: The configuration the project runs (magic run's quick preset on these four tasks).
 DEFAULT_ARM = "perturb-all-target-3x"
 
@@ -296,6 +319,13 @@ class Args:
             "prism.PolicyEnsemble): row '<arm>+ensemble'"
         ),
     ] = False
+    select_seed: Annotated[
+        int,
+        tyro.conf.arg(
+            help="first validation episode seed, by which an arm with snapshots chooses its "
+            "networks (kept apart from --eval-seed's test episodes)"
+        ),
+    ] = SELECT_SEED
     image_size: Annotated[
         int | None,
         tyro.conf.arg(
@@ -312,6 +342,11 @@ class Args:
         unknown = [a for a in self.arms if a not in ARMS]
         if unknown or not self.arms:
             raise ValueError(f"exp_onboard_manip: unknown arms {unknown}; valid: {list(ARMS)}")
+        if abs(self.select_seed - self.eval_seed) < 10**6:
+            raise ValueError(
+                f"exp_onboard_manip: --select-seed {self.select_seed} lies within 10⁶ of "
+                f"--eval-seed {self.eval_seed}; validation and test episodes must not overlap"
+            )
 
 
 def data_folders(
@@ -352,6 +387,9 @@ def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
         batch_size=scale.batch_size,
         seed=seed,
         ema_decay=fields.get("ema_decay", 0.0),
+        snapshot_every=scale.steps * fields.get("steps_factor", 1) // fields.get("snapshots", 1)
+        if "snapshots" in fields
+        else 0,
         lr_schedule=fields.get("lr_schedule", "constant"),
         weight_decay=fields.get("weight_decay", 0.0),
         rotation_action=fields.get("rotation_action", "delta"),
@@ -425,11 +463,13 @@ def main(args: Args) -> dict[str, Any]:
         workers=args.workers,
         image_size=scale.image_size,
     )
+    validation = dataclasses.replace(evals, seed=args.select_seed, mode="onboard")
     t0 = time.perf_counter()
     rows = []
     for arm in args.arms:
         folders, collect_s = data_folders(arm, root, scale, args.workers, args.insert_tol)
         runs: list[tuple[PRISMConfig, float]] = []
+        candidates: dict[str, dict[str, Any]] = {}  # the snapshots of every seed, validated
         for seed in args.seeds:
             cfg, train_s = trained(arm, seed, root, scale, folders, args.workers)
             runs.append((cfg, train_s))
@@ -453,6 +493,21 @@ def main(args: Args) -> dict[str, Any]:
                     "policy": str(cfg.out),
                 }
                 rows.append(scored_row(row, cfg.out, dataclasses.replace(evals, **variant)))
+            if cfg.snapshot_every:  # the networks chosen among this seed's snapshots
+                mine = {f"s{seed}/{p.name}": validated(p, validation) for p in snapshots(cfg.out)}
+                candidates |= mine
+                base = rows[-len(variants)] | {"seed": seed}
+                rows += [
+                    scored_row(chosen_row(base, mine, how, validation), None, evals)
+                    for how in ("best", "per-task")
+                ]
+        if len(runs) > 1 and candidates:  # each task's network chosen among every seed's
+            base = rows[-1] | {
+                "seed": "+".join(str(s) for s in args.seeds),
+                "train_min": sum(t for _, t in runs) / 60,
+            }
+            row = chosen_row(base, candidates, "per-task", validation, "@per-task-seeds")
+            rows.append(scored_row(row, None, evals))
         if args.ensemble and len(runs) > 1:  # the seeds' networks acting together
             seeds = "+".join(str(s) for s in args.seeds)
             out = root / f"{arm}-ensemble-s{seeds.replace('+', '-')}"
@@ -483,13 +538,57 @@ def main(args: Args) -> dict[str, Any]:
     return payload
 
 
-def scored_row(row: dict[str, Any], policy: Path, evals: EvalConfig) -> dict[str, Any]:
+def validated(snapshot: Path, validation: EvalConfig) -> dict[str, Any]:
+    """π_R's results on every task of ``snapshot`` (a run's kept step) on the validation
+    episodes, and its folder."""
+    results = {task: scored(snapshot, task, "onboard", validation) for task in TASKS}
+    return {"policy": str(snapshot), **results}
+
+
+def chosen_row(
+    base: dict[str, Any],
+    candidates: dict[str, dict[str, Any]],
+    how: Literal["best", "per-task"],
+    validation: EvalConfig,
+    suffix: str | None = None,
+) -> dict[str, Any]:
+    """A row whose networks are chosen among ``candidates`` (``validated`` snapshots, keyed
+    ``s<seed>/step-<N>``) by their validation wins: ``best`` the one with the most over pick,
+    place and close for every task, ``per-task`` each task's own best; ties go to the later
+    key. The row keeps every candidate's validation rates and which were chosen."""
+
+    def most(tasks: tuple[str, ...]) -> str:  # the key with the most wins, the later on a tie
+        return max(candidates, key=lambda k: (sum(candidates[k][t]["wins"] for t in tasks), k))
+
+    if how == "best":
+        chosen = dict.fromkeys(TASKS, most(MANIPULATION))
+    else:
+        chosen = {task: most((task,)) for task in TASKS}
+    arm = base["arm"].split("@")[0]
+    return {key: value for key, value in base.items() if key not in (*TASKS, "manipulation")} | {
+        "arm": arm + (suffix or f"@{how}"),
+        "config": base["config"] | {"choice": how},
+        "policy": {task: candidates[key]["policy"] for task, key in chosen.items()},
+        "selection": {
+            "validation_seed": validation.seed,
+            "episodes": validation.episodes,
+            "chosen": chosen,
+            "validation": {
+                key: {task: c[task]["success"] for task in TASKS} for key, c in candidates.items()
+            },
+        },
+    }
+
+
+def scored_row(row: dict[str, Any], policy: Path | None, evals: EvalConfig) -> dict[str, Any]:
     """``row`` with ``policy``'s π_R and π_P results on every task (human design) and their pools
-    over the manipulation tasks; printed as it is done."""
+    over the manipulation tasks; printed as it is done. With ``policy`` None, each task's
+    network is the one ``row["policy"]`` names for it (``chosen_row``)."""
     t_eval = time.perf_counter()
     for task in TASKS:
-        row[task] = scored(policy, task, "onboard", evals)
-        row[f"{task} π_P"] = scored(policy, task, "privileged", evals)
+        network = Path(row["policy"][task]) if policy is None else policy
+        row[task] = scored(network, task, "onboard", evals)
+        row[f"{task} π_P"] = scored(network, task, "privileged", evals)
     row["eval_min"] = (time.perf_counter() - t_eval) / 60
     for suffix in ("", " π_P"):  # pooled over the three manipulation tasks
         wins = sum(row[t + suffix]["wins"] for t in MANIPULATION)
@@ -548,6 +647,25 @@ def write(results: Path, payload: dict[str, Any], name: str = NAME) -> None:
     ax.set_ylim(0, 1)
     ax.set_ylabel("π_R success, human design (95 % CI)")
     fig.savefig(results / f"{name}.png", dpi=110, bbox_inches="tight")
+    chosen = [r for r in rows if "selection" in r and r["arm"].endswith("@per-task")]
+    if chosen:
+        selection_plot(chosen).savefig(results / f"{name}_select.png", dpi=110, bbox_inches="tight")
+
+
+def selection_plot(rows: list[dict[str, Any]]) -> Figure:
+    """π_R's validation success of every kept step, a panel per task and a line per seed."""
+    fig = Figure(figsize=(3.2 * len(TASKS), 3.0))
+    for ax, task in zip(fig.subplots(1, len(TASKS), sharey=True), TASKS, strict=True):
+        for row in rows:
+            rates = row["selection"]["validation"]
+            steps = [int(key.split("step-")[1]) for key in rates]
+            ax.plot(steps, [rates[key][task] for key in rates], marker="o", label=f"s{row['seed']}")
+        ax.set_title(task)
+        ax.set_xlabel("step")
+        ax.set_ylim(0, 1)
+    ax.legend(title="seed")
+    fig.axes[0].set_ylabel(f"π_R validation success ({rows[0]['selection']['episodes']} ep.)")
+    return fig
 
 
 if __name__ == "__main__":

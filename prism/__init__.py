@@ -51,7 +51,7 @@ from prism.policy import (
 )
 from prism.schema import PRIVILEGED_KEYS, PRIVILEGED_SIZES, TASKS, flatten_privileged
 from prism.stats import Statistics
-from prism.trainer import Trainer
+from prism.trainer import Trainer, snapshot_folder, snapshots
 
 __all__ = [
     "PRIVILEGED_KEYS",
@@ -86,6 +86,8 @@ __all__ = [
     "load_policy",
     "quaternion_angle",
     "save_checkpoint",
+    "snapshot_folder",
+    "snapshots",
     "temporal_ensemble",
     "write_ensemble",
 ]

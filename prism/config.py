@@ -242,6 +242,10 @@ class PRISMConfig:
     """Steps between two lines of metrics.jsonl."""
     checkpoint_every: int = 500
     """Steps between two checkpoints (one is always written at the end); 0 = only at the end."""
+    snapshot_every: int = 0
+    """Steps between two kept copies of the checkpoint, ``snapshots/step-<N>/checkpoint.pt`` (each a
+    policy `load_policy` reads, for choosing among a run's steps by validation rollouts); 0 = none
+    (beyond the paper). It does not change the training."""
     init: Path | None = None
     """Start from the weights of this run folder or checkpoint (fine-tuning, e.g. a DAgger round)
     and keep its normalisation statistics; the network sizes must match."""
@@ -268,7 +272,13 @@ class PRISMConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ConfigError(f"{name}={value!r} must be an integer >= 1")
-        for name in ("teacher_steps", "num_workers", "num_threads", "checkpoint_every"):
+        for name in (
+            "teacher_steps",
+            "num_workers",
+            "num_threads",
+            "checkpoint_every",
+            "snapshot_every",
+        ):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 0:
                 raise ConfigError(f"{name}={value!r} must be an integer >= 0")

@@ -45,10 +45,21 @@ RESUME_OVERRIDES = (
     "num_threads",
     "log_every",
     "checkpoint_every",
+    "snapshot_every",
     "resume",
     "progress",
 )
 """Config fields a resumed run may change; every other field must match the saved run."""
+
+
+def snapshot_folder(run: str | Path, step: int) -> Path:
+    """Where a run with `PRISMConfig.snapshot_every` keeps its copy of step `step`."""
+    return Path(run) / "snapshots" / f"step-{step:06d}"
+
+
+def snapshots(run: str | Path) -> list[Path]:
+    """The snapshot folders of `run` (policies `load_policy` reads), oldest step first."""
+    return sorted(p.parent for p in (Path(run) / "snapshots").glob(f"step-*/{CHECKPOINT_NAME}"))
 
 
 def averaged_copy(model: MagicModel) -> MagicModel:
@@ -321,9 +332,15 @@ class Trainer:
             if eval_fn is not None and eval_every and step % eval_every == 0:
                 policy.step = step
                 log.write({"step": step, **self._evaluate(eval_fn, policy, step)})
+            paths = []  # the run's checkpoint, and a kept copy at each snapshot step
             if (cfg.checkpoint_every and step % cfg.checkpoint_every == 0) or step == cfg.steps:
+                paths.append(out / CHECKPOINT_NAME)
+            if cfg.snapshot_every and step % cfg.snapshot_every == 0:
+                paths.append(snapshot_folder(out, step) / CHECKPOINT_NAME)
+                paths[-1].parent.mkdir(parents=True, exist_ok=True)
+            for path in paths:
                 save_checkpoint(
-                    out / CHECKPOINT_NAME,
+                    path,
                     Checkpoint(
                         step,
                         cfg,

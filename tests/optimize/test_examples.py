@@ -132,6 +132,32 @@ def test_onboard_manipulation_experiment_writes_its_results(tmp_path):
         "human_pick_onboard_first_2_1000000.json",
         "human_pick_onboard_m-0.5_2_1000000.json",
     ]
+    # an arm with snapshots on two seeds: networks chosen by validation episodes of their own
+    command[command.index(arm)] = "perturb-all-target-3x-select"
+    command[command.index("chunk")] = "select"
+    picked = subprocess.run(
+        [*command, "--seeds", "0", "1"], env=env, capture_output=True, text=True, timeout=600
+    )
+    assert picked.returncode == 0, picked.stderr[-3000:]
+    rows = json.loads((tmp_path / "results" / "select.json").read_text())["rows"]
+    arm = "perturb-all-target-3x-select"
+    ways = ["", "@best", "@per-task"]
+    assert [r["arm"] for r in rows] == [arm + w for w in ways * 2] + [f"{arm}@per-task-seeds"]
+    assert [r["seed"] for r in rows] == [0, 0, 0, 1, 1, 1, "0+1"]
+    run = Path(rows[0]["policy"])
+    kept = sorted(p.name for p in (run / "snapshots").iterdir())
+    assert kept == [f"step-{10 * i:06d}" for i in range(1, 7)]  # 60 steps, six kept
+    for row in rows[1:3]:  # seed 0's choices are its own kept steps
+        assert {Path(p).parent for p in row["policy"].values()} == {run / "snapshots"}
+        assert sorted(row["selection"]["validation"]) == [f"s0/{k}" for k in kept]
+        assert row["selection"]["validation_seed"] == 3_000_000
+    assert len(set(rows[1]["policy"].values())) == 1  # @best: one network for every task
+    validated = (run / "snapshots" / kept[0] / "evals").glob("human_*_onboard_2_3000000.json")
+    assert len(list(validated)) == 4  # every task validated, apart from the test seeds
+    pooled = rows[-1]["selection"]["validation"]
+    assert sorted(pooled) == sorted([f"s0/{k}" for k in kept] + [f"s1/{k}" for k in kept])
+    assert all(rows[-1][t]["episodes"] == 2 for t in ("reach", "pick", "place", "close"))
+    assert (tmp_path / "results" / "select_select.png").stat().st_size > 1000
 
 
 def _load_manip():
@@ -214,3 +240,51 @@ def test_manipulation_chunk_arm_is_the_default_arm_with_chunks():
     assert chunk == dataclasses.replace(base, model=dataclasses.replace(base.model, action_chunk=8))
     fields = module.ARMS["perturb-all-target-3x-chunk8"]
     assert {k: v for k, v in fields.items() if k != "model"} == module.ARMS[module.DEFAULT_ARM]
+
+
+def test_manipulation_select_arm_is_the_default_arm_with_snapshots():
+    """`perturb-all-target-3x-select`: the default arm's training, six kept steps; its validation
+    seeds must stay apart from the test seeds."""
+    module = _load_manip()
+    scale = module.SCALES["small"]
+    base = module.arm_config(module.DEFAULT_ARM, scale, 0, Path("x"))
+    select = module.arm_config("perturb-all-target-3x-select", scale, 0, Path("x"))
+    assert (select.snapshot_every, base.snapshot_every) == (3 * scale.steps // 6, 0)
+    assert select == dataclasses.replace(base, snapshot_every=select.snapshot_every)
+    with pytest.raises(ValueError, match=r"--select-seed 1000500 lies within 10⁶ of"):
+        module.Args(select_seed=1_000_500)
+
+
+def test_chosen_rows_take_the_most_validation_wins():
+    """`best` takes one step for every task by its pooled wins over pick, place and close;
+    `per-task` each task's own; ties go to the later step. The row keeps what it chose from."""
+    module = _load_manip()
+    wins = {  # reach, pick, place, close wins of three kept steps (of 4 episodes each)
+        "s0/step-000010": (4, 0, 3, 1),
+        "s0/step-000020": (1, 2, 0, 2),
+        "s0/step-000030": (0, 2, 1, 2),
+    }
+    candidates = {
+        key: {"policy": f"/runs/{key}"}
+        | {t: {"wins": w, "success": w / 4} for t, w in zip(module.TASKS, row, strict=True)}
+        for key, row in wins.items()
+    }
+    base = {"arm": "a", "seed": 0, "config": {"x": 1}, "pick": {"wins": 9}, "steps": 30}
+    validation = module.EvalConfig(episodes=4, seed=3_000_000)
+    best = module.chosen_row(base, candidates, "best", validation)
+    # pooled pick+place+close: 4, 4 and 5 -> the last step
+    assert best["policy"] == dict.fromkeys(module.TASKS, "/runs/s0/step-000030")
+    assert best["arm"] == "a@best" and best["config"] == {"x": 1, "choice": "best"}
+    assert "pick" not in best and best["steps"] == 30  # the base's results are not carried over
+    per_task = module.chosen_row(base | {"arm": "a@raw"}, candidates, "per-task", validation)
+    assert per_task["arm"] == "a@per-task"
+    assert per_task["selection"]["chosen"] == {
+        "reach": "s0/step-000010",
+        "pick": "s0/step-000030",  # tied with step 20: the later
+        "place": "s0/step-000010",
+        "close": "s0/step-000030",
+    }
+    assert per_task["selection"]["validation"]["s0/step-000020"]["pick"] == 0.5
+    assert per_task["selection"]["validation_seed"] == 3_000_000
+    seeds = module.chosen_row(base, candidates, "per-task", validation, "@per-task-seeds")
+    assert seeds["arm"] == "a@per-task-seeds"

@@ -25,6 +25,8 @@ from prism import (
     PRISMConfig,
     Trainer,
     load_policy,
+    snapshot_folder,
+    snapshots,
 )
 from prism.trainer import learning_rate
 
@@ -282,6 +284,33 @@ def test_targeted_policy_on_a_fixed_design(tmp_path: Path, make_config: MakeConf
     policy = Trainer(cfg).fit(path)
     assert policy.stats.morph_std == (1.0,) * 7
     assert all(np.isfinite(r["loss"]) for r in train_records(cfg.out))
+
+
+def test_snapshots_keep_each_step_and_change_nothing(
+    dataset_dir: Path, make_config: MakeConfig
+) -> None:
+    """snapshot_every keeps a loadable copy of every N-th step; the training is the same."""
+    plain = make_config(steps=6, out=make_config().out / "plain")
+    policy_plain = Trainer(plain).fit(dataset_dir)
+    kept = make_config(steps=4, snapshot_every=2, out=make_config().out / "kept")
+    Trainer(kept).fit(dataset_dir)
+    # resumed with snapshots further on: steps 5 and 6 are trained, step 6 kept
+    resumed = dataclasses.replace(kept, steps=6, snapshot_every=3, resume=True)
+    policy_kept = Trainer(resumed).fit(dataset_dir)
+
+    assert [p.name for p in snapshots(kept.out)] == ["step-000002", "step-000004", "step-000006"]
+    assert snapshot_folder(kept.out, 4) == kept.out / "snapshots" / "step-000004"
+    for key, value in policy_plain.model.state_dict().items():
+        assert torch.equal(value, policy_kept.model.state_dict()[key]), key
+    obs = random_observation(batch=3)
+    last = load_policy(snapshot_folder(kept.out, 6))
+    assert last.step == 6
+    np.testing.assert_array_equal(last.act(obs), policy_plain.act(obs))
+    early = load_policy(snapshots(kept.out)[0])
+    assert early.step == 2 and not np.array_equal(early.act(obs), last.act(obs))
+    assert snapshots(plain.out) == []
+    with pytest.raises(ConfigError, match="snapshot_every=-1"):
+        make_config(snapshot_every=-1)
 
 
 def test_resume_keeps_the_saved_statistics(
