@@ -59,7 +59,8 @@ def snapshot_folder(run: str | Path, step: int) -> Path:
 
 def snapshots(run: str | Path) -> list[Path]:
     """The snapshot folders of `run` (policies `load_policy` reads), oldest step first."""
-    return sorted(p.parent for p in (Path(run) / "snapshots").glob(f"step-*/{CHECKPOINT_NAME}"))
+    kept = (p.parent for p in (Path(run) / "snapshots").glob(f"step-*/{CHECKPOINT_NAME}"))
+    return sorted(kept, key=lambda folder: int(folder.name.removeprefix("step-")))
 
 
 def averaged_copy(model: MagicModel) -> MagicModel:
@@ -332,12 +333,14 @@ class Trainer:
             if eval_fn is not None and eval_every and step % eval_every == 0:
                 policy.step = step
                 log.write({"step": step, **self._evaluate(eval_fn, policy, step)})
-            paths = []  # the run's checkpoint, and a kept copy at each snapshot step
-            if (cfg.checkpoint_every and step % cfg.checkpoint_every == 0) or step == cfg.steps:
-                paths.append(out / CHECKPOINT_NAME)
+            # a kept copy at each snapshot step, then the run's checkpoint: a run killed between
+            # the two resumes from before the step and writes the copy again
+            paths = []
             if cfg.snapshot_every and step % cfg.snapshot_every == 0:
                 paths.append(snapshot_folder(out, step) / CHECKPOINT_NAME)
                 paths[-1].parent.mkdir(parents=True, exist_ok=True)
+            if (cfg.checkpoint_every and step % cfg.checkpoint_every == 0) or step == cfg.steps:
+                paths.append(out / CHECKPOINT_NAME)
             for path in paths:
                 save_checkpoint(
                     path,
