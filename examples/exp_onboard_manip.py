@@ -238,6 +238,16 @@ ARMS: dict[str, dict[str, Any]] = {
         "steps_factor": 4,
         "ema_decay": 0.999,
     },
+    # the coordinate channels with a moving average: the start of the -finetune arm below, which
+    # combines the two levers that lie above the default arm's six networks (docs/results.md)
+    "perturb-all-target-3x-coord-ema": {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": TASKS,
+        "steps_factor": 3,
+        "model": {"coord_channels": True},
+        "ema_decay": 0.999,
+    },
     # the default arm with its weights kept at six steps along the way (every 3000 at small):
     # the same training, so that its last step is the default arm's network. Each task's network
     # is then chosen among them by π_R's success on validation episodes (seeds from
@@ -270,6 +280,8 @@ DERIVED: dict[str, dict[str, Any]] = {
         "dagger": {"rounds": 1, "beta": 0.3, "max_steps": 150, "labels": "patient"},
     },
     "perturb-all-target-3x-ema-finetune": {"start": "perturb-all-target-3x-ema"},
+    # the restart with the average on the coordinate channels' network (not yet run)
+    "perturb-all-target-3x-coord-ema-finetune": {"start": "perturb-all-target-3x-coord-ema"},
 }
 for _name, _fields in DERIVED.items():  # the start's data and training fields, then its own
     ARMS[_name] = ARMS[_fields["start"]] | _fields

@@ -288,3 +288,16 @@ def test_chosen_rows_take_the_most_validation_wins():
     assert per_task["selection"]["validation_seed"] == 3_000_000
     seeds = module.chosen_row(base, candidates, "per-task", validation, "@per-task-seeds")
     assert seeds["arm"] == "a@per-task-seeds"
+
+
+def test_manipulation_coord_ema_arms_combine_two_levers():
+    """`perturb-all-target-3x-coord-ema` is the coordinate arm with the average; its -finetune
+    arm continues it for the scale's steps, as the restart with the average does the -ema arm."""
+    module = _load_manip()
+    scale = module.SCALES["small"]
+    coord = module.arm_config("perturb-all-target-3x-coord", scale, 0, Path("x"))
+    both = module.arm_config("perturb-all-target-3x-coord-ema", scale, 0, Path("x"))
+    assert both == dataclasses.replace(coord, ema_decay=0.999)
+    fields = module.ARMS["perturb-all-target-3x-coord-ema-finetune"]
+    assert fields["start"] == "perturb-all-target-3x-coord-ema" and "dagger" not in fields
+    assert {k: v for k, v in fields.items() if k != "start"} == module.ARMS[fields["start"]]
