@@ -3,7 +3,8 @@
 For the human design and the best design of the π_R search, π^T (PRISM on that design's
 demonstrations alone) is trained on each of the scale's data sizes and scored on held-out episodes.
 The paper: +18.95 % success at equal data, and 25× less data for equal success, for the optimised
-design.
+design. Each π^T is trained with ``--train-seeds`` seeds on the same demonstrations, and each point
+pools them (Wilson intervals); a gap at a data size counts where the two intervals separate.
 
     python examples/exp_b_data_efficiency.py --scale small    # docs/results/b_data_efficiency.*
 """
@@ -36,7 +37,7 @@ def main() -> None:
     for name, design in designs.items():
         curves[name] = []
         for n in sizes:
-            result = X.success(scale, X.targeted_policy(scale, design, n), design)
+            result = X.pooled_success(scale, X.targeted_policies(scale, design, n), design)
             curves[name].append(result)
             rows.append(
                 {
@@ -44,6 +45,7 @@ def main() -> None:
                     "demonstrations": n,
                     "π^T success": result["success"],
                     "95 % CI": result["ci95"],
+                    "per seed": result["per_seed"],
                     "deltas [cm]": X.fmt_design(design),
                 }
             )
@@ -52,11 +54,24 @@ def main() -> None:
     gain = float(np.mean(np.subtract(best, human)))
     needed = X.data_for(sizes, best, human[-1])
     ratio = sizes[-1] / needed if needed else None
+    apart = [
+        n
+        for n, h, b in zip(sizes, curves["human"], curves["best"], strict=True)
+        if X.separated(h, b)
+    ]
+    notes = [
+        f"Pooled over {scale.train_seeds} training seed(s) per point, {scale.eval_episodes} "
+        f"held-out episodes each. Mean gain of the best design at equal data: {gain:+.3f}; "
+        f"data sizes where the two intervals separate: {apart or 'none'}.",
+    ]
     X.write_result(
         NAME,
         scale,
         rows,
         ["design", "deltas [cm]", "demonstrations", "π^T success", "95 % CI"],
+        notes=notes,
+        separated_at=apart,
+        train_seeds=scale.train_seeds,
         mean_gain_at_equal_data=gain,
         best_design_data_for_human_max=needed,
         data_ratio=ratio,
@@ -75,7 +90,7 @@ def main() -> None:
     ax.set_xticks(sizes, [str(n) for n in sizes])
     ax.minorticks_off()
     ax.set_xlabel("demonstrations on the design (log scale)")
-    ax.set_ylabel(f"π^T reach success ({scale.eval_episodes} episodes)")
+    ax.set_ylabel(f"π^T reach success ({X.episodes_label(scale)})")
     top = max(hi for curve in curves.values() for _, hi in (r["ci95"] for r in curve))
     ax.set_ylim(0, min(1.05, max(0.25, 1.2 * top)))  # the curves, not the empty top of the axis
     ax.set_title(f"B. data efficiency, scale {scale.name!r}: mean gain {gain:+.1%}")

@@ -7,7 +7,10 @@ both designs' link lengths beside the human design's, and each design's π_R suc
 paper: including the manipulation tasks regularises the design towards shorter, more
 manageable links than the reach-only optimum.
 The table also gives each design's occlusion rate per task (`magic inspect`): the share of the task's
-target that the design's own body hides from its head camera.
+target that the design's own body hides from its head camera. The multi-task policy is trained with
+``--train-seeds`` seeds on the same demonstrations; the first is the searches' surrogate, and every
+rate pools them all (Wilson intervals). Below the table, the link lengths of each search's top 3
+designs (re-evaluated), so that "shorter links" is read from more than one design.
 
     python examples/exp_d_multitask.py --scale small    # docs/results/d_multitask.*
 """
@@ -30,44 +33,91 @@ def main() -> None:
     cfg = scale.base.updated(
         out=scale.root / "multitask",
         collect={"tasks": TASKS, "episodes": scale.multitask_episodes},
-        train={"steps": scale.multitask_steps},
+        train={"steps": scale.multitask_train_steps},
     )
     run(cfg, stages=("collect", "train"))
-    policy = cfg.out / "policy"
+    policies = X.seed_policies(scale, cfg)
     searches = {
         group: X.search_designs(
             scale,
-            policy,
+            policies[0],
             cfg.out / f"search_{group}",
             group,
             "onboard",
             scale.multitask_budget,
             scale.multitask_search_episodes,
+            top_k=3,
         )
         for group in ("reach", "manipulation")
     }
+    histories = {g: X.search_history(cfg.out / f"search_{g}") for g in searches}
     designs = {
         "human": Morphology.human(),
         "reach-optimised": X.best_design(searches["reach"]),
         "manipulation-optimised": X.best_design(searches["manipulation"]),
     }
-    rows = []
+    rows, manipulation = [], {}
     for name, design in designs.items():
         row = {"design": name, "deltas [cm]": X.fmt_design(design)}
         row |= {
             f"{link} [cm]": f"{v:.1f}" for link, v in zip(LINKS, X.lengths_cm(design), strict=True)
         }
+        rates = {task: X.pooled_success(scale, policies, design, task=task) for task in TASKS}
         for task in TASKS:
-            row[task] = X.success(scale, policy, design, task=task)["success"]
-        row["manipulation mean"] = sum(row[t] for t in TASKS[1:]) / 3
+            row[task] = rates[task]["success"]
+        manipulation[name] = X.pool([rates[t] for t in TASKS[1:]])
+        row["manipulation mean"] = manipulation[name]["success"]
+        row["manipulation 95 % CI"] = manipulation[name]["ci95"]
         for task in TASKS:  # the same network's privileged branch: what the kinematics allow
-            row[f"{task} π_P"] = X.success(scale, policy, design, task=task, mode="privileged")[
-                "success"
-            ]
+            row[f"{task} π_P"] = X.pooled_success(
+                scale, policies, design, task=task, mode="privileged"
+            )["success"]
         hidden = X.occlusion(scale, design)
         row |= {f"{task} occluded": hidden[task] for task in TASKS}
         row["morph"] = design.to_dict()
         rows.append(row)
+    gain, base = manipulation["manipulation-optimised"], manipulation["human"]
+    top = {
+        group: [
+            {
+                "rank": i + 1,
+                "trial": d["trial"],
+                "value": d["value"],
+                **{
+                    f"{link} [cm]": v
+                    for link, v in zip(
+                        LINKS, X.lengths_cm(Morphology.from_any(d["morph"])), strict=True
+                    )
+                },
+            }
+            for i, d in enumerate(best["top_k"])
+        ]
+        for group, best in searches.items()
+    }
+    human_cm = X.lengths_cm(Morphology.human())
+    notes = [
+        f"Pooled over {scale.train_seeds} training seed(s), {scale.eval_episodes} held-out "
+        "episodes per task and seed. Manipulation (pick, place, close pooled): "
+        f"manipulation-optimised {gain['success']:.3f} against human {base['success']:.3f}, "
+        "intervals "
+        + ("apart: a finding." if X.separated(gain, base) else "overlap: within the noise."),
+        *(X.history_line(f"the {g} search", h) for g, h in histories.items()),
+        "",
+        "Top designs of each search (re-evaluated on its top-k episodes), link lengths [cm], "
+        f"human: {', '.join(f'{v:.1f}' for v in human_cm)}; Σ after the torso = the links "
+        "beyond the torso:",
+        "",
+        "| search | rank | trial | value | " + " | ".join(LINKS) + " | Σ after the torso |",
+        "|---|---|---|---|" + "---|" * (len(LINKS) + 1),
+        *(
+            f"| {group} | {d['rank']} | {d['trial']} | {d['value']:.3f} | "
+            + " | ".join(f"{d[f'{link} [cm]']:.1f}" for link in LINKS)
+            + f" | {sum(d[f'{link} [cm]'] for link in LINKS[1:]):.1f} |"
+            for group, designs_ in top.items()
+            for d in designs_
+        ),
+        f"| human | | | | {' | '.join(f'{v:.1f}' for v in human_cm)} | {sum(human_cm[1:]):.1f} |",
+    ]
     X.write_result(
         NAME,
         scale,
@@ -77,9 +127,15 @@ def main() -> None:
             *(f"{link} [cm]" for link in LINKS),
             *TASKS,
             "manipulation mean",
+            "manipulation 95 % CI",
             *(f"{t} π_P" for t in TASKS),
             *(f"{t} occluded" for t in TASKS),
         ],
+        notes=notes,
+        train_seeds=scale.train_seeds,
+        manipulation_separated=X.separated(gain, base),
+        top_designs=top,
+        searches=histories,
     )
 
     fig = Figure(figsize=(15, 3.8))
@@ -91,11 +147,12 @@ def main() -> None:
     left.set_title("link lengths")
     for ax, suffix, label in ((middle, "", "onboard π_R"), (right, " π_P", "privileged π_P")):
         X.grouped_bars(ax, list(TASKS), {r["design"]: [r[t + suffix] for t in TASKS] for r in rows})
-        ax.set_ylabel(f"success ({scale.eval_episodes} episodes)")
+        ax.set_ylabel(f"success ({X.episodes_label(scale)})")
         ax.set_ylim(0, 1.05)
         ax.set_title(f"{label} success per task")
     fig.suptitle(f"D. reach-only vs manipulation-optimised design, scale {scale.name!r}")
     X.save_figure(NAME, scale, fig)
+    X.history_figure(NAME, scale, histories)
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ import numpy as np
 import tyro
 
 import morphgym
+from morphgym.constants import MAX_EPISODE_STEPS
 from morphgym.morphology import MorphLike, Morphology
 from optimize.errors import OptimizeError
 from optimize.flags import flag
@@ -24,6 +25,11 @@ from optimize.flags import flag
 Mode = Literal["onboard", "privileged", "expert"]
 Backend = Literal["process", "ray"]
 Precision = Literal["float32", "bfloat16"]
+#: What a design's episodes score (``SearchConfig.score``): ``success``, the paper's success rate
+#: within the step budget, or ``timed``, that rate averaged over every budget of 1 … 200 steps
+#: (:attr:`EvalResult.timed_rate`).
+Score = Literal["success", "timed"]
+SCORES: tuple[str, ...] = ("success", "timed")
 #: The paper's episodes per design: 500 reach episodes, 200 per manipulation sub-task (from the
 #: task table).
 PAPER_EPISODES: dict[str, int] = {spec.name: spec.paper_episodes for spec in morphgym.TASK_TABLE}
@@ -68,6 +74,32 @@ class EvalResult:
     @property
     def success_rate(self) -> float:
         return float(np.mean(self.successes)) if self.successes else 0.0
+
+    @property
+    def timed_rate(self) -> float:
+        """The success rate averaged over every step budget h = 1 … T (T: the envs' 200 steps).
+
+        An episode that succeeds at step t has succeeded within T − t + 1 of the T budgets, so it
+        counts (T − t + 1) / T; a failure counts 0. Never above :attr:`success_rate`, and it
+        orders designs of equal success by how soon they succeed (the privileged objective of
+        experiment C, where π_P succeeds on every design; docs/optimize.md, "Scores").
+        """
+        if not self.successes:
+            return 0.0
+        horizon = MAX_EPISODE_STEPS
+        counts = [
+            (horizon - steps + 1) / horizon if success else 0.0
+            for success, steps in zip(self.successes, self.steps, strict=True)
+        ]
+        return float(np.mean(counts))
+
+    def rate(self, score: str) -> float:
+        """:attr:`success_rate` (``score="success"``) or :attr:`timed_rate` (``"timed"``)."""
+        if score == "success":
+            return self.success_rate
+        if score == "timed":
+            return self.timed_rate
+        raise EvaluationError(f"score {score!r} is not one of {list(SCORES)}")
 
     def diagnostics(self) -> dict[str, dict[str, float]]:
         """Median over the episodes of each term, final and smallest: ``{"final": {...}, ...}``."""

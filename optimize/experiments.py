@@ -26,7 +26,7 @@ import tyro
 
 from morphgym import LINKS, Morphology
 from optimize.errors import OptimizeError
-from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, evaluate
+from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, evaluate, wilson_interval
 from optimize.run_config import PAPER_PRISM, PRESETS, PROJECT_PRISM, RunConfig
 
 ScaleName = Literal["tiny", "small", "medium", "paper"]  # the keys of SCALES
@@ -64,15 +64,23 @@ class Scale:
     # episodes per design of the reach searches, where they differ from the preset's (which has one
     # number for all its tasks); None: the preset's
     reach_search_episodes: int | None = None
+    # designs per search of experiments A-C (the base run's π_R search and C's two searches),
+    # where it differs from the preset's; None: the preset's
+    search_budget: int | None = None
     runs: Path = Path("runs/experiments")  # run folders: <runs>/<name>/... (see root)
     results: Path = Path("docs/results")  # tables and figures
     prism: PrismName = "project"  # PRISM's configuration in every run (PRISM_CONFIGS)
+    # training seeds of every policy a finding compares (the run's seed, +1, …): the first
+    # trains the searches' surrogate, each scores the final designs (seed_policies)
+    train_seeds: int = 2
 
     def __post_init__(self) -> None:
         if self.name not in PRESETS:
             raise OptimizeError(f"Scale: no preset {self.name!r}; valid: {sorted(PRESETS)}")
         if self.prism not in PRISM_CONFIGS:
             raise OptimizeError(f"Scale: prism {self.prism!r}; valid: {sorted(PRISM_CONFIGS)}")
+        if self.train_seeds < 1:
+            raise OptimizeError(f"Scale: train_seeds must be >= 1, got {self.train_seeds}")
 
     @property
     def preset(self) -> RunConfig:
@@ -83,16 +91,27 @@ class Scale:
     def base(self) -> RunConfig:
         """The base run: the preset on reach, in ``root/base``, searched with π_R on reach."""
         preset = self.preset
-        episodes = self.reach_search_episodes
+        episodes, budget = self.reach_search_episodes, self.search_budget
         return preset.updated(
             out=self.root / "base",
             collect={"tasks": ("reach",)},
             search={
                 "task": "reach",
                 "episodes": preset.search.episodes if episodes is None else episodes,
+                "budget": preset.search.budget if budget is None else budget,
                 "top_k_episodes": self.eval_episodes,
             },
         )
+
+    @property
+    def multitask_train_steps(self) -> int:
+        """Experiment D's training steps. With the project's PRISM 3× ``multitask_steps``: π_R's
+        manipulation default at D's data (``examples/exp_onboard_manip.py``'s
+        ``perturb-all-target-3x``, docs/results.md), except at the paper's scale, which keeps
+        the paper's steps; the paper's PRISM trains ``multitask_steps`` (D's tables before
+        2026-12-20)."""
+        factor = 3 if self.prism == "project" and self.name != "paper" else 1
+        return self.multitask_steps * factor
 
     @property
     def workers(self) -> int:
@@ -144,8 +163,9 @@ SCALES: dict[ScaleName, Scale] = {
         extra_designs=2,
         multitask_episodes=300,
         multitask_steps=6000,
-        multitask_budget=12,
+        multitask_budget=40,  # 12 until 2026-12-20: far from converged (issue 13)
         multitask_search_episodes=8,
+        search_budget=60,  # the preset's 20 until 2026-12-20 (issue 13)
     ),
     # Twice small (experiment D: 1000 demonstrations a task), for ~2 h per experiment here;
     # sized from small's times, not yet run.
@@ -157,8 +177,9 @@ SCALES: dict[ScaleName, Scale] = {
         extra_designs=4,
         multitask_episodes=1000,
         multitask_steps=12_000,
-        multitask_budget=24,
+        multitask_budget=80,
         multitask_search_episodes=16,
+        search_budget=120,
     ),
     # The paper: 500k trajectories, 150² images, 1000 designs, 50 at once, 500 / 200 episodes.
     "paper": Scale(
@@ -190,11 +211,22 @@ class ExperimentArgs:
             "its runs go to <scale>-paper-prism/)"
         ),
     ] = Scale.prism
+    train_seeds: Annotated[
+        int,
+        tyro.conf.arg(
+            help="training seeds of every policy a finding compares (the first trains the "
+            "searches' surrogate; each scores the final designs, pooled with Wilson intervals)"
+        ),
+    ] = Scale.train_seeds
 
     def chosen(self) -> Scale:
-        """``SCALES[scale]`` with these run folders, result folder and PRISM."""
+        """``SCALES[scale]`` with these run folders, result folder, PRISM and training seeds."""
         return dataclasses.replace(
-            SCALES[self.scale], runs=self.runs, results=self.results, prism=self.prism
+            SCALES[self.scale],
+            runs=self.runs,
+            results=self.results,
+            prism=self.prism,
+            train_seeds=self.train_seeds,
         )
 
 
@@ -234,11 +266,35 @@ def train_or_resume(cfg: Any, dataset: Callable[[], Any], who: str) -> float:
     return max(r.get("time_s", 0.0) for r in records)
 
 
+def seed_policies(scale: Scale, cfg: RunConfig) -> list[Path]:
+    """The run ``cfg``'s policy for each of the scale's training seeds (``cfg.seed``, +1, …),
+    all on ``cfg``'s data: ``<out>/policy`` (the run's own, trained by its stages before) and
+    ``<out>/policy-s<seed>`` for the others, trained here or resumed."""
+    from optimize.run import StageTimer, collect_stage, train_stage
+
+    timer = StageTimer({})
+    policies = [cfg.out / "policy"]
+    if scale.train_seeds > 1:
+        folders = collect_stage(cfg, timer)  # on disk already: skipped, named
+        for seed in range(cfg.seed + 1, cfg.seed + scale.train_seeds):
+            policies.append(train_stage(cfg, folders, timer, seed=seed))
+    return policies
+
+
 def search_designs(
-    scale: Scale, policy: Path, out: Path, task: str, objective: str, budget: int, episodes: int
+    scale: Scale,
+    policy: Path,
+    out: Path,
+    task: str,
+    objective: str,
+    budget: int,
+    episodes: int,
+    score: str = "success",
+    top_k: int | None = None,
 ) -> dict[str, Any]:
     """A search with ``policy`` (resumed if ``out`` holds one), run as the base run's search but for
-    ``task``, ``objective``, ``budget`` and ``episodes``; returns its ``best.json``."""
+    ``task``, ``objective``, ``budget``, ``episodes``, ``score`` and (where given) the ``top_k``
+    designs it re-evaluates; returns its ``best.json``."""
     from optimize.run import search_config
     from optimize.search import search
 
@@ -246,8 +302,59 @@ def search_designs(
     if best.exists() and json.loads(best.read_text())["complete"] >= budget:
         print(f"experiments: search in {out} already done, skipping")
         return json.loads(best.read_text())
-    changed = {"task": task, "objective": objective, "budget": budget, "episodes": episodes}
+    changed: dict[str, Any] = {
+        "task": task,
+        "objective": objective,
+        "budget": budget,
+        "episodes": episodes,
+        "score": score,
+    }
+    if top_k is not None:
+        changed["top_k"] = top_k
     return search(search_config(scale.base.updated(search=changed), policy, out))
+
+
+def search_history(out: Path) -> dict[str, Any]:
+    """The values of the search in ``out`` (its ``best.json`` and study), complete trials in trial
+    order, their running best, the trial count at its last rise, and whether it had flattened:
+    the running best did not rise over the last third of the trials (``flattened``). With noisy
+    values the running best creeps up by chance too, so a rise late says "not converged", and
+    no rise is what a converged search looks like, not proof of one."""
+    import optuna
+
+    from optimize.search import study_storage
+
+    best = json.loads((out / "best.json").read_text())
+    study = optuna.load_study(study_name=best["study"], storage=study_storage(out))
+    done = optuna.trial.TrialState.COMPLETE
+    values = [float(t.value) for t in study.trials if t.state == done and t.value is not None]
+    running = np.maximum.accumulate(values).tolist() if values else []
+    last_rise = 1 + next((i for i, v in enumerate(running) if v == running[-1]), 0)
+    return {
+        "designs": len(values),
+        "values": values,
+        "running_best": running,
+        "last_rise": last_rise if values else None,
+        "flattened": bool(values) and last_rise <= len(values) * 2 / 3,
+        "score": best.get("score", "success"),
+        "objective": best["objective"],
+        "task": best["task"],
+    }
+
+
+def history_line(label: str, history: dict[str, Any]) -> str:
+    """A sentence on a search's history (:func:`search_history`) for a result page."""
+    if not history["designs"]:
+        return f"- {label}: no complete design."
+    verdict = (
+        "flattened (no rise over its last third)"
+        if history["flattened"]
+        else "still rising in its last third: not converged"
+    )
+    return (
+        f"- {label}: {history['designs']} designs, best {history['running_best'][-1]:.3f} "
+        f"({history['score']}), last rise at design {history['last_rise']}: {verdict}."
+    )
 
 
 def best_design(best: dict[str, Any]) -> Morphology:
@@ -263,8 +370,9 @@ def design_key(design: Morphology) -> str:
     return "_".join(f"{k[:2]}{round(v * 1000):+d}" for k, v in deltas.items())
 
 
-def targeted_policy(scale: Scale, design: Morphology, episodes: int) -> Path:
-    """π^T: PRISM trained on ``episodes`` reach demonstrations of ``design`` alone."""
+def targeted_policies(scale: Scale, design: Morphology, episodes: int) -> list[Path]:
+    """π^T, one per training seed (:func:`seed_policies`): PRISM trained on ``episodes`` reach
+    demonstrations of ``design`` alone (the same demonstrations for every seed)."""
     from optimize.run import StageTimer, collect_stage, train_stage
 
     cfg = scale.base.updated(
@@ -274,7 +382,8 @@ def targeted_policy(scale: Scale, design: Morphology, episodes: int) -> Path:
     )
     timer = StageTimer({})
     folders = collect_stage(cfg, timer)
-    return train_stage(cfg, folders, timer)
+    train_stage(cfg, folders, timer)
+    return seed_policies(scale, cfg)
 
 
 def success(
@@ -292,15 +401,58 @@ def success(
     config = scale.eval_config(mode)
     if policy is not None and (Path(policy) / "checkpoint.pt").exists():
         stem = f"{design_key(design)}_{task}"
-        return cached_evaluation(Path(policy), design, task, config, stem, rate_summary)
+        return cached_evaluation(
+            Path(policy), design, task, config, stem, rate_summary, keys=("timed",)
+        )
     path = None if policy is None else str(policy)
     return rate_summary(evaluate(path, design, task, config=config))
 
 
+def pooled_success(
+    scale: Scale,
+    policies: Sequence[Path],
+    design: Morphology,
+    task: str = "reach",
+    mode: str = "onboard",
+) -> dict[str, Any]:
+    """:func:`success` of each policy (one per training seed) on the same held-out episodes,
+    pooled: the successes over all of them, the Wilson interval of that count (``ci95``), the
+    timed rate's mean, and each seed's rate (``per_seed``)."""
+    rows = [success(scale, p, design, task, mode) for p in policies]
+    return pool(rows)
+
+
+def pool(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Rate summaries (:func:`rate_summary`) of several policies as one: see
+    :func:`pooled_success`."""
+    wins = sum(round(r["success"] * r["episodes"]) for r in rows)
+    n = sum(r["episodes"] for r in rows)
+    lo, hi = wilson_interval(wins, n)
+    return {
+        "success": wins / n if n else 0.0,
+        "ci95": [lo, hi],
+        "episodes": n,
+        "timed": float(np.mean([r.get("timed", float("nan")) for r in rows])),
+        "per_seed": [r["success"] for r in rows],
+    }
+
+
+def separated(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    """Whether two rates' 95 % intervals (``ci95``) do not overlap: the only differences the
+    result pages count as findings."""
+    return bool(a["ci95"][0] > b["ci95"][1] or b["ci95"][0] > a["ci95"][1])
+
+
 def rate_summary(result: EvalResult) -> dict[str, Any]:
-    """An evaluation's success rate, its 95 % Wilson interval (``ci95``) and its episodes."""
+    """An evaluation's success rate, its 95 % Wilson interval (``ci95``), its episodes and its
+    timed rate (``EvalResult.timed_rate``)."""
     lo, hi = result.interval
-    return {"success": result.success_rate, "ci95": [lo, hi], "episodes": len(result.successes)}
+    return {
+        "success": result.success_rate,
+        "ci95": [lo, hi],
+        "episodes": len(result.successes),
+        "timed": result.timed_rate,
+    }
 
 
 def cached_evaluation(
@@ -310,6 +462,7 @@ def cached_evaluation(
     config: EvalConfig,
     stem: str,
     summary: Callable[[EvalResult], dict[str, Any]],
+    keys: Sequence[str] = (),
 ) -> dict[str, Any]:
     """``summary`` of :func:`evaluate` of ``policy`` (a PRISM run, or an ensemble folder whose
     stamp is its members') on ``design`` and ``task``,
@@ -318,7 +471,8 @@ def cached_evaluation(
     ``config.weights`` names them, ``_first`` when ``config.chunk_execute`` is ``first``,
     ``_m<m>`` for a ``config.chunk_m``), with the size and modification time of the policy's
     ``checkpoint.pt``. A later call for the same checkpoint reads the file back; one for a
-    retrained policy evaluates afresh.
+    retrained policy evaluates afresh, and so does one whose kept summary lacks one of ``keys``
+    (written before the summary had it).
     """
     from prism.policy import ensemble_members
 
@@ -333,7 +487,7 @@ def cached_evaluation(
     cache = policy / "evals" / f"{stem}_{config.mode}{weights}_{config.episodes}_{config.seed}.json"
     if cache.exists():
         saved = json.loads(cache.read_text())
-        if saved.get("checkpoint") == stamp:
+        if saved.get("checkpoint") == stamp and all(k in saved["result"] for k in keys):
             return saved["result"]
     out = summary(evaluate(str(policy), design, task, config=config))
     cache.parent.mkdir(exist_ok=True)
@@ -416,10 +570,15 @@ def data_for(sizes: Sequence[int], rates: Sequence[float], target: float) -> flo
 
 # ----------------------------------------------------------------------------------- outputs
 def write_result(
-    name: str, scale: Scale, table: Iterable[dict[str, Any]], columns: Sequence[str], **extra: Any
+    name: str,
+    scale: Scale,
+    table: Iterable[dict[str, Any]],
+    columns: Sequence[str],
+    notes: Sequence[str] = (),
+    **extra: Any,
 ) -> Path:
-    """Writes ``<name>.json`` and ``<name>.md`` (a table) to ``scale.results`` (``docs/results/``
-    by default) and returns the md path."""
+    """Writes ``<name>.json`` and ``<name>.md`` (a table, then ``notes``' lines) to
+    ``scale.results`` (``docs/results/`` by default) and returns the md path."""
     rows = list(table)
     payload = {
         "experiment": name,
@@ -432,6 +591,7 @@ def write_result(
         f"| {' | '.join(columns)} |",
         f"|{'|'.join('---' for _ in columns)}|",
         *(f"| {' | '.join(_cell(row.get(c)) for c in columns)} |" for row in rows),
+        *(["", *notes] if notes else []),
     ]
     return write_table(scale.results, name, payload, lines)
 
@@ -509,10 +669,35 @@ def design_bars(
         {label: [r[rate] for r in rows] for label, (rate, _) in series.items()},
         {label: [r[ci] for r in rows] for label, (_, ci) in series.items()},
     )
-    ax.set_ylabel(f"reach success ({scale.eval_episodes} held-out episodes)")
+    ax.set_ylabel(f"reach success ({episodes_label(scale)})")
     ax.set_ylim(0, 1.05)
     ax.set_title(title)
     return save_figure(name, scale, fig)
+
+
+def episodes_label(scale: Scale) -> str:
+    """What a pooled rate of the scale is out of: ``64 held-out episodes × 2 seeds``."""
+    seeds = f" × {scale.train_seeds} seeds" if scale.train_seeds > 1 else ""
+    return f"{scale.eval_episodes} held-out episodes{seeds}"
+
+
+def history_figure(name: str, scale: Scale, histories: dict[str, dict[str, Any]]) -> Path:
+    """Saves ``<name>_searches.png``: each search's value per design (dots) and its running best
+    (a step line) against the designs evaluated (:func:`search_history`)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.5, 3.6))
+    ax = fig.add_subplot()
+    for i, (label, h) in enumerate(histories.items()):
+        x = np.arange(1, h["designs"] + 1)
+        ax.plot(x, h["values"], "o", color=f"C{i}", alpha=0.35, ms=3)
+        state = "flattened" if h["flattened"] else "still rising"
+        ax.step(x, h["running_best"], where="post", color=f"C{i}", label=f"{label} ({state})")
+    ax.set_xlabel("designs evaluated")
+    ax.set_ylabel("search value (dots) and running best")
+    ax.set_title(f"searches, scale {scale.name!r}")
+    ax.legend(fontsize=8)
+    return save_figure(f"{name}_searches", scale, fig)
 
 
 def grouped_bars(

@@ -135,6 +135,8 @@ class Progress:
     results: dict[str, EvalResult] = dataclasses.field(default_factory=dict)
     reported: int = 0
     """Episodes per task at the last ``trial.report`` (0: none yet)."""
+    score: str = "success"
+    """What an episode scores (``SearchConfig.score``): ``success`` or ``timed``."""
 
     @property
     def episodes(self) -> int:
@@ -148,8 +150,9 @@ class Progress:
 
     @property
     def value(self) -> float:
-        """The running surrogate: mean over the tasks of the success rate so far."""
-        return float(np.mean([r.success_rate for r in self.results.values()]))
+        """The running surrogate: mean over the tasks of the success rate so far (with
+        ``score="timed"``, of the timed rate: ``EvalResult.timed_rate``)."""
+        return float(np.mean([r.rate(self.score) for r in self.results.values()]))
 
     @property
     def speed(self) -> float:

@@ -160,16 +160,22 @@ def perturb_stage(cfg: RunConfig, task: str, timer: StageTimer) -> Path:
     return out
 
 
-def train_stage(cfg: RunConfig, folders: list[Path], timer: StageTimer) -> Path:
+def train_stage(
+    cfg: RunConfig, folders: list[Path], timer: StageTimer, seed: int | None = None
+) -> Path:
+    """PRISM on ``folders`` into ``<out>/policy`` (resumed, or skipped when trained). ``seed``,
+    where it is not the run's ``seed``, trains another policy on the same data into
+    ``<out>/policy-s<seed>``: only the network's initialisation and its batches differ."""
     from prism import ConfigError, ModelConfig, PRISMConfig, Trainer, load_policy
     from prism.trainer import resumed_config
 
-    run, settings = cfg.out / "policy", cfg.train
+    seed = cfg.seed if seed is None else seed
+    run, settings = cfg.out / ("policy" if seed == cfg.seed else f"policy-s{seed}"), cfg.train
     prism_cfg = PRISMConfig(
         out=run,
         steps=settings.steps,
         batch_size=settings.batch_size,
-        seed=cfg.seed,
+        seed=seed,
         device=settings.device,
         model=ModelConfig(image_encoder=settings.image_encoder),
         rotation_action=settings.rotation_action,
@@ -188,7 +194,11 @@ def train_stage(cfg: RunConfig, folders: list[Path], timer: StageTimer) -> Path:
     t0 = time.perf_counter()
     Trainer(prism_cfg).fit([str(f) for f in folders])  # type: ignore[arg-type]
     wall = time.perf_counter() - t0
-    timer("train", wall, samples_per_s=round(settings.steps * settings.batch_size / wall))
+    timer(
+        run.name.replace("policy", "train"),
+        wall,
+        samples_per_s=round(settings.steps * settings.batch_size / wall),
+    )
     return run
 
 

@@ -123,6 +123,10 @@ class SearchSettings:
     objective: Annotated[
         Literal["onboard", "privileged"], flag("π_R (paper) or π_P", "objective")
     ] = "onboard"
+    score: Annotated[
+        Literal["success", "timed"],
+        flag("success rate (paper) or timed: averaged over every step budget"),
+    ] = "success"
     sampler: Annotated[Literal["tpe", "gp", "cmaes", "random"], flag("sampler", "sampler")] = "tpe"
     budget: Annotated[int, flag("designs evaluated", "budget")] = 12
     parallel: Annotated[int, flag("designs evaluated at once", "parallel")] = 2

@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 from morphgym import DELTA_RANGES, LINKS, TASKS, Morphology
 from optimize.errors import SearchError
-from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, evaluate
+from optimize.evaluate import HELD_OUT_SEED, SCORES, EvalConfig, EvalResult, Score, evaluate
 from optimize.flags import split_fields
 from optimize.pruning import (
     Evaluator,
@@ -68,6 +68,13 @@ class SearchConfig:
         Literal["onboard", "privileged", "expert"],
         tyro.conf.arg(help="π_R (paper), π_P (experiment C) or the scripted expert (no policy)"),
     ] = "onboard"
+    score: Annotated[
+        Score,
+        tyro.conf.arg(
+            help="success (the paper's success rate) or timed (that rate averaged over every "
+            "step budget 1…200: a success at step t counts (201 − t)/200)"
+        ),
+    ] = "success"
     budget: Annotated[int, tyro.conf.arg(help="designs evaluated in total")] = 20
     parallel: Annotated[int, tyro.conf.arg(help="designs evaluated at once (processes)")] = 1
     sampler: Annotated[
@@ -117,6 +124,8 @@ class SearchConfig:
                 raise SearchError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.reduction_factor < 2:
             raise SearchError(f"reduction_factor must be >= 2, got {self.reduction_factor}")
+        if self.score not in SCORES:
+            raise SearchError(f"score {self.score!r} is not one of {list(SCORES)}")
         if self.pruner not in ("none", "halving", "hyperband"):
             raise SearchError(
                 f"pruner {self.pruner!r} is not one of ['none', 'halving', 'hyperband']"
@@ -335,6 +344,7 @@ def run_study(
     if cfg.policy is not None:
         _check_policy(cfg.policy)
     study = open_study(cfg)
+    _check_same_values(cfg, study)
     study.set_user_attr("config", cfg.to_stored())  # how the report re-evaluates and replays
     if not study.trials:
         study.enqueue_trial(Morphology.human().to_dict(), user_attrs={"baseline": "human"})
@@ -346,7 +356,7 @@ def run_study(
         trial = adopt(study, frozen)
         if trial is not None:
             results, reported = stored_results(frozen), frozen.last_step or 0
-            resumed.append(Progress(trial, _suggest(trial), results, reported))
+            resumed.append(Progress(trial, _suggest(trial), results, reported, cfg.score))
     todo = room - len(resumed)
     if finished or resumed:
         print(
@@ -395,7 +405,7 @@ class _Loop:
                     while todo > 0 and len(self.running) < cfg.parallel:
                         trial = self.study.ask()
                         trial.set_user_attr("owner", owner())
-                        p = Progress(trial, _suggest(trial))
+                        p = Progress(trial, _suggest(trial), score=cfg.score)
                         self.live[trial.number] = p
                         self._next(pool, p)
                         todo -= 1
@@ -475,6 +485,23 @@ class _Loop:
         )
 
 
+def _check_same_values(cfg: SearchConfig, study: optuna.Study) -> None:
+    """A resumed study's trials must have been scored as ``cfg`` scores them: the same tasks,
+    branch and score (a study kept before ``score`` existed scored ``success``)."""
+    stored = study.user_attrs.get("config")
+    if not stored or not study.trials:
+        return
+    defaults = {"score": "success"}
+    for name in ("task", "objective", "score"):
+        was, now = stored.get(name, defaults.get(name)), getattr(cfg, name)
+        if was is not None and was != now:
+            raise SearchError(
+                f"the study {cfg.study!r} in {cfg.out} was searched with --{name} {was}, not "
+                f"{now}: its trials' values would mix two objectives; choose another --out "
+                f"(or --study), or search with --{name} {was}"
+            )
+
+
 def _check_policy(path: Path) -> None:
     """Refuses a missing or unreadable policy before the study opens: every trial would fail on it."""
     expected = "pass a PRISM run folder or checkpoint file (the --out of magic train)"
@@ -534,7 +561,7 @@ def summarize(
             results = surrogate_results(cfg, morph, cfg.top_k_episodes, evaluator)
             per_task = {t: r.success_rate for t, r in results.items()}
             diagnostics = {t: r.diagnostics() for t, r in results.items()}
-            value = float(np.mean(list(per_task.values())))
+            value = float(np.mean([r.rate(cfg.score) for r in results.values()]))
             top_k_steps += sum(sum(r.steps) for r in results.values())
         else:
             per_task, value = {}, float(objective(morph))
@@ -555,6 +582,7 @@ def summarize(
         "config": cfg.to_stored(),  # SearchConfig.from_stored reads it back
         "task": cfg.task,
         "objective": cfg.objective,
+        "score": cfg.score,
         "trials": len(study.trials),
         "complete": len(complete),
         "failed": sum(t.state == optuna.trial.TrialState.FAIL for t in study.trials),

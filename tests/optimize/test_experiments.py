@@ -39,6 +39,64 @@ def test_data_for_interpolates_in_log_size():
     assert X.data_for(sizes, rates, 0.9) is None
 
 
+def test_pooled_rates_count_every_seeds_episodes():
+    """Pooling two seeds' rates counts their successes over all their episodes (3 of 8, not the
+    mean of two intervals); two rates are apart only where their intervals do not overlap."""
+    from optimize.evaluate import wilson_interval
+
+    rows = [
+        {"success": 0.25, "episodes": 4, "ci95": [0.0, 1.0], "timed": 0.2},
+        {"success": 0.5, "episodes": 4, "ci95": [0.0, 1.0], "timed": 0.4},
+    ]
+    pooled = X.pool(rows)
+    assert pooled["success"] == 3 / 8 and pooled["episodes"] == 8
+    assert pooled["ci95"] == list(wilson_interval(3, 8)) and pooled["per_seed"] == [0.25, 0.5]
+    assert pooled["timed"] == pytest.approx(0.3)
+    low, high = (
+        X.pool([{"success": 0.1, "episodes": 100}]),
+        X.pool([{"success": 0.3, "episodes": 100}]),
+    )
+    assert X.separated(low, high) and X.separated(high, low)
+    assert not X.separated(low, X.pool([{"success": 0.15, "episodes": 100}]))
+
+
+@pytest.mark.parametrize(
+    ("values", "last_rise", "flattened"),
+    [([0.1, 0.5, 0.3, 0.5, 0.2, 0.4], 2, True), ([0.1, 0.2, 0.3], 3, False), ([0.4], 1, False)],
+)
+def test_search_history_says_whether_the_running_best_flattened(
+    tmp_path, values, last_rise, flattened
+):
+    """A search's complete trials in order, their running best, and "flattened" only where it did
+    not rise over the last third of the designs (a one-design search has not flattened)."""
+    import optuna
+
+    from optimize.search import study_storage
+
+    study = optuna.create_study(
+        study_name="magic", storage=study_storage(tmp_path), direction="maximize"
+    )
+    space = {"torso": optuna.distributions.FloatDistribution(-0.1, 0.1)}
+    for v in values:
+        study.add_trial(
+            optuna.trial.create_trial(params={"torso": 0.0}, distributions=space, value=v)
+        )
+    study.add_trial(
+        optuna.trial.create_trial(
+            params={"torso": 0.0}, distributions=space, state=optuna.trial.TrialState.FAIL
+        )
+    )
+    best = {"study": "magic", "objective": "onboard", "task": "reach", "score": "timed"}
+    (tmp_path / "best.json").write_text(json.dumps(best))
+    history = X.search_history(tmp_path)
+    assert history["values"] == values and history["designs"] == len(values)
+    assert history["running_best"][-1] == max(values)
+    assert (history["last_rise"], history["flattened"]) == (last_rise, flattened)
+    assert history["score"] == "timed"
+    line = X.history_line("the search", history)
+    assert ("flattened" in line) == flattened and f"last rise at design {last_rise}" in line
+
+
 def test_every_scale_is_consistent():
     """The data sizes grow, the targeted policies' largest size is a real collection, and the
     paper scale carries the paper's numbers."""
@@ -81,11 +139,13 @@ def test_scales_grow_from_tiny_to_the_paper():
 
 #: The base runs' numbers as each scale wrote them before they came from magic run's presets:
 #: episodes, training steps, batch, image side, encoder, workers (= designs at once), budget,
-#: search episodes, top k and its episodes.
+#: search episodes, top k and its episodes. The searches of small and medium grew from the
+#: presets' 20 and 40 designs to 60 and 120 (Scale.search_budget, issue 13: long enough to
+#: converge).
 BASE_NUMBERS = {
     "tiny": (16, 30, 16, 32, "small", 2, 3, 2, 1, 4),
-    "small": (5000, 30000, 64, 64, "small", 2, 20, 24, 3, 64),
-    "medium": (10_000, 60_000, 64, 64, "small", 2, 40, 32, 3, 128),
+    "small": (5000, 30000, 64, 64, "small", 2, 60, 24, 3, 64),
+    "medium": (10_000, 60_000, 64, 64, "small", 2, 120, 32, 3, 128),
     "paper": (125_000, 500_000, 256, 150, "wide", 50, 1000, 500, 10, 500),
 }
 
@@ -131,6 +191,12 @@ def test_the_papers_prism_is_one_flag_away(tmp_path):
         7,
     )
     assert paper.root == Path("runs/experiments/tiny-paper-prism")
+    # D trains π_R's manipulation default (3× the steps) with the project's PRISM, the paper's
+    # steps with the paper's PRISM and at the paper's scale
+    small = X.SCALES["small"]
+    assert small.multitask_train_steps == 18_000
+    assert dataclasses.replace(small, prism="paper").multitask_train_steps == 6000
+    assert X.SCALES["paper"].multitask_train_steps == 500_000
     assert paper.results == Path("docs/results")
 
 
@@ -166,14 +232,32 @@ def test_experiment_scripts_write_their_results(tmp_path):
         assert result["scale"]["name"] == "tiny"
         assert (tmp_path / "out" / f"{name}.png").stat().st_size > 10_000
         assert (tmp_path / "out" / f"{name}.md").read_text().startswith("| design |")
+        assert result["train_seeds"] == 2
         for row in result["rows"]:
-            rates = [v for k, v in row.items() if k.startswith("π") and isinstance(v, float)]
+            rates = [
+                v
+                for k, v in row.items()
+                if k.startswith("π") and "timed" not in k and isinstance(v, float)
+            ]
             assert rates and all(0.0 <= v <= 1.0 for v in rates), row
-            # each rate is k of the scale's held-out episodes (4 at tiny), not some other count
-            n = result["scale"]["eval_episodes"]
+            # each rate is k of the held-out episodes (4 at tiny) of both training seeds pooled
+            n = result["scale"]["eval_episodes"] * 2
             assert all(abs(v * n - round(v * n)) < 1e-9 for v in rates), (n, row)
+        # every search's history: a value per design, the running best, and a figure of them
+        for history in result["searches"].values():
+            assert history["designs"] == 3 == len(history["running_best"])
+            assert history["running_best"][-1] == max(history["values"])
+        assert (tmp_path / "out" / f"{name}_searches.png").stat().st_size > 10_000
+        assert "designs, best" in (tmp_path / "out" / f"{name}.md").read_text()
     c = json.loads((tmp_path / "out" / "c_privileged_objective.json").read_text())
     assert [r["design"] for r in c["rows"]] == ["π_R-optimised", "π_P-optimised", "human"]
+    # C's searches scored the timed rate: at most the success rate, the same for both branches
+    assert c["score"] == "timed" and {h["score"] for h in c["searches"].values()} == {"timed"}
+    for r in c["rows"]:
+        assert 0.0 <= r["π_R timed"] <= r["π_R success"] and r["π_P timed"] <= r["π_P success"]
+    # the second training seed trained its own policy on the base run's data
+    second = json.loads((tmp_path / "runs/tiny/base/policy-s1/config.json").read_text())
+    assert second["seed"] == 1
     # the reach goal's occlusion rate is the one measured for that design: its quality sheet's
     # (kept in the run folder), 1 - the mean visible fraction of the goal over its expert frames
     for r in c["rows"]:
@@ -198,10 +282,11 @@ def test_experiment_scripts_write_their_results(tmp_path):
     )
     cached = policy / "evals" / f"human_reach_onboard_{scale.eval_episodes}_{X.HELD_OUT_SEED}.json"
     saved = json.loads(cached.read_text())
-    assert saved["result"]["success"] == c["rows"][2]["π_R success"] == a["rows"][0]["π_R"]
+    assert saved["result"]["success"] == c["rows"][2]["π_R per seed"][0]
+    assert c["rows"][2]["π_R success"] == a["rows"][0]["π_R"]  # pooled over the same two seeds
     saved["result"]["success"] = 0.123  # a value no 4-episode evaluation gives
     cached.write_text(json.dumps(saved))
     assert X.success(scale, policy, human)["success"] == 0.123
     checkpoint = policy / "checkpoint.pt"
     os.utime(checkpoint, ns=(checkpoint.stat().st_atime_ns, checkpoint.stat().st_mtime_ns + 10**9))
-    assert X.success(scale, policy, human)["success"] == c["rows"][2]["π_R success"]
+    assert X.success(scale, policy, human)["success"] == c["rows"][2]["π_R per seed"][0]

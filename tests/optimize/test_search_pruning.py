@@ -13,7 +13,7 @@ import optuna
 import pytest
 
 from morphgym import LINKS, Morphology
-from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, evaluate
+from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, EvaluationError, evaluate
 from optimize.pruning import merge, rung_schedule
 from optimize.search import (
     SearchConfig,
@@ -177,6 +177,58 @@ def test_rung_ties_are_broken_by_speed(tmp_path):
     assert fastest.state == States.COMPLETE and all(t.value == 1.0 for t in complete)
     for t in trials:
         assert all(1.0 <= v < 1.0 + 1e-6 for v in t.intermediate_values.values())
+
+
+def test_timed_score_is_success_averaged_over_every_step_budget():
+    """A success at step t counts (201 − t) / 200 (it succeeded within 201 − t of the 200
+    budgets), a failure 0: at most the success rate, equal to it only for successes at step 1."""
+    result = EvalResult(
+        "reach",
+        (0.0,) * 7,
+        "expert",
+        (0, 1, 2, 3),
+        (True, True, False, True),
+        (1, 101, 200, 200),
+        (),
+        (),
+    )
+    assert result.rate("success") == result.success_rate == 0.75
+    assert result.rate("timed") == result.timed_rate == pytest.approx((1 + 0.5 + 0 + 1 / 200) / 4)
+    brute = np.mean(
+        [[s and t <= h for h in range(1, 201)] for s, t in zip(result.successes, result.steps)]
+    )
+    assert result.timed_rate == pytest.approx(brute)
+    with pytest.raises(EvaluationError, match="score 'fast' is not one of"):
+        result.rate("fast")
+    with pytest.raises(SearchError, match="score 'fast' is not one of"):
+        SearchConfig(objective="expert", score="fast")
+
+
+def test_timed_search_ranks_equal_successes_by_speed(tmp_path):
+    """--score timed: designs that all succeed score by how soon, the fastest is named best; the
+    per-task rates stay success rates; a study resumed with the other score is refused."""
+    cfg = SearchConfig(
+        objective="expert",
+        score="timed",
+        sampler="random",
+        budget=6,
+        episodes=4,
+        top_k=2,
+        top_k_episodes=4,
+        out=tmp_path,
+    )
+    summary = search(cfg, evaluator=always_succeeds)
+    trials = open_study(cfg).trials
+    for t in trials:
+        result = always_succeeds(Morphology.from_any(t.params), "reach", 0, 4)
+        assert t.value == pytest.approx(result.timed_rate) and t.value < 1.0
+        assert t.user_attrs["per_task"] == {"reach": 1.0}
+    fastest = max(trials, key=lambda t: t.value)
+    assert summary["score"] == "timed" and summary["best"]["trial"] == fastest.number
+    assert summary["best"]["per_task"] == {"reach": 1.0}
+    assert len({t.value for t in trials}) == 6  # success alone would tie all six at 1.0
+    with pytest.raises(SearchError, match="searched with --score timed, not success"):
+        run_study(dataclasses.replace(cfg, score="success", budget=8), evaluator=always_succeeds)
 
 
 def test_killed_study_resumes_mid_rung(tmp_path):
