@@ -30,6 +30,9 @@ from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, evaluate, w
 from optimize.run_config import PAPER_PRISM, PRESETS, PROJECT_PRISM, RunConfig
 
 ScaleName = Literal["tiny", "small", "medium", "paper"]  # the keys of SCALES
+#: When this process began: a result's ``wall_s`` is the wall time of the script's invocation that
+#: wrote it (a resumed script's covers only what it had left to do).
+_STARTED = time.time()
 #: ``project`` is what made π_R work (beyond the paper), ``paper`` the paper's PRISM (row 0).
 PrismName = Literal["project", "paper"]
 #: PRISM's configuration in every run of the experiments, as :meth:`RunConfig.updated` takes it.
@@ -584,6 +587,7 @@ def write_result(
         "experiment": name,
         "scale": dataclasses.asdict(scale) | {"base": dataclasses.asdict(scale.base)},
         "written": time.strftime("%Y-%m-%d %H:%M"),
+        "wall_s": round(time.time() - _STARTED),
         "rows": rows,
         **extra,
     }
