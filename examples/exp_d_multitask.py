@@ -47,6 +47,7 @@ def main() -> None:
             scale.multitask_budget,
             scale.multitask_search_episodes,
             top_k=3,
+            pruner="none",  # a few episodes a task already
         )
         for group in ("reach", "manipulation")
     }

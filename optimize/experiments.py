@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -67,9 +67,9 @@ class Scale:
     # episodes per design of the reach searches, where they differ from the preset's (which has one
     # number for all its tasks); None: the preset's
     reach_search_episodes: int | None = None
-    # designs per search of experiments A-C (the base run's π_R search and C's two searches),
-    # where it differs from the preset's; None: the preset's
-    search_budget: int | None = None
+    # the search settings of experiments A-C (the base run's π_R search and C's two searches)
+    # where they differ from the preset's (optimize.run_config.SearchSettings fields)
+    search: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     runs: Path = Path("runs/experiments")  # run folders: <runs>/<name>/... (see root)
     results: Path = Path("docs/results")  # tables and figures
     prism: PrismName = "project"  # PRISM's configuration in every run (PRISM_CONFIGS)
@@ -94,15 +94,15 @@ class Scale:
     def base(self) -> RunConfig:
         """The base run: the preset on reach, in ``root/base``, searched with π_R on reach."""
         preset = self.preset
-        episodes, budget = self.reach_search_episodes, self.search_budget
+        episodes = self.reach_search_episodes
         return preset.updated(
             out=self.root / "base",
             collect={"tasks": ("reach",)},
             search={
                 "task": "reach",
                 "episodes": preset.search.episodes if episodes is None else episodes,
-                "budget": preset.search.budget if budget is None else budget,
                 "top_k_episodes": self.eval_episodes,
+                **self.search,
             },
         )
 
@@ -168,7 +168,9 @@ SCALES: dict[ScaleName, Scale] = {
         multitask_steps=6000,
         multitask_budget=40,  # 12 until 2026-12-20: far from converged (issue 13)
         multitask_search_episodes=8,
-        search_budget=60,  # the preset's 20 until 2026-12-20 (issue 13)
+        # 60 designs (the preset's 20 until 2026-12-20, issue 13), each on 6 episodes first and
+        # on all 24 only if it is in the best quarter then (optimize.pruning)
+        search={"budget": 60, "pruner": "halving", "min_resource": 6, "reduction_factor": 4},
     ),
     # Twice small (experiment D: 1000 demonstrations a task), for ~2 h per experiment here;
     # sized from small's times, not yet run.
@@ -182,7 +184,7 @@ SCALES: dict[ScaleName, Scale] = {
         multitask_steps=12_000,
         multitask_budget=80,
         multitask_search_episodes=16,
-        search_budget=120,
+        search={"budget": 120, "pruner": "halving", "min_resource": 8, "reduction_factor": 4},
     ),
     # The paper: 500k trajectories, 150² images, 1000 designs, 50 at once, 500 / 200 episodes.
     "paper": Scale(
@@ -293,52 +295,64 @@ def search_designs(
     budget: int,
     episodes: int,
     score: str = "success",
-    top_k: int | None = None,
+    **settings: Any,
 ) -> dict[str, Any]:
     """A search with ``policy`` (resumed if ``out`` holds one), run as the base run's search but for
-    ``task``, ``objective``, ``budget``, ``episodes``, ``score`` and (where given) the ``top_k``
-    designs it re-evaluates; returns its ``best.json``."""
+    ``task``, ``objective``, ``budget``, ``episodes``, ``score`` and any other search
+    ``settings`` (``top_k=3``, ``pruner="none"``); returns its ``best.json``."""
     from optimize.run import search_config
     from optimize.search import search
 
     best = out / "best.json"
-    if best.exists() and json.loads(best.read_text())["complete"] >= budget:
-        print(f"experiments: search in {out} already done, skipping")
-        return json.loads(best.read_text())
+    if best.exists():
+        done = json.loads(best.read_text())
+        if done["complete"] + (done.get("pruned") or 0) >= budget:  # pruned: finished too
+            print(f"experiments: search in {out} already done, skipping")
+            return done
     changed: dict[str, Any] = {
         "task": task,
         "objective": objective,
         "budget": budget,
         "episodes": episodes,
         "score": score,
+        **settings,
     }
-    if top_k is not None:
-        changed["top_k"] = top_k
     return search(search_config(scale.base.updated(search=changed), policy, out))
 
 
 def search_history(out: Path) -> dict[str, Any]:
-    """The values of the search in ``out`` (its ``best.json`` and study), complete trials in trial
-    order, their running best, the trial count at its last rise, and whether it had flattened:
-    the running best did not rise over the last third of the trials (``flattened``). With noisy
-    values the running best creeps up by chance too, so a rise late says "not converged", and
-    no rise is what a converged search looks like, not proof of one."""
+    """The search in ``out`` (its ``best.json`` and study) design by design, in trial order: each
+    finished design's value (``values``: None for one a pruner stopped, whose rate at fewer
+    episodes is no value of the search's), the running best over the complete ones, the design
+    count at its last rise, and whether it had flattened: the running best did not rise over the
+    last third of the designs (``flattened``). With noisy values the running best creeps up by
+    chance too, so a rise late says "not converged", and no rise is what a converged search looks
+    like, not proof of one."""
     import optuna
 
     from optimize.search import study_storage
 
     best = json.loads((out / "best.json").read_text())
     study = optuna.load_study(study_name=best["study"], storage=study_storage(out))
-    done = optuna.trial.TrialState.COMPLETE
-    values = [float(t.value) for t in study.trials if t.state == done and t.value is not None]
-    running = np.maximum.accumulate(values).tolist() if values else []
-    last_rise = 1 + next((i for i, v in enumerate(running) if v == running[-1]), 0)
+    states = optuna.trial.TrialState
+    finished = [t for t in study.trials if t.state in (states.COMPLETE, states.PRUNED)]
+    values = [
+        float(t.value) if t.state == states.COMPLETE and t.value is not None else None
+        for t in finished
+    ]
+    running: list[float | None] = []
+    for v in values:
+        last = running[-1] if running else None
+        running.append(v if last is None else last if v is None else max(last, v))
+    top = running[-1] if running else None
+    last_rise = 1 + next((i for i, v in enumerate(running) if v == top), 0)
     return {
         "designs": len(values),
+        "complete": sum(v is not None for v in values),
         "values": values,
         "running_best": running,
-        "last_rise": last_rise if values else None,
-        "flattened": bool(values) and last_rise <= len(values) * 2 / 3,
+        "last_rise": last_rise if top is not None else None,
+        "flattened": top is not None and last_rise <= len(values) * 2 / 3,
         "score": best.get("score", "success"),
         "objective": best["objective"],
         "task": best["task"],
@@ -347,16 +361,19 @@ def search_history(out: Path) -> dict[str, Any]:
 
 def history_line(label: str, history: dict[str, Any]) -> str:
     """A sentence on a search's history (:func:`search_history`) for a result page."""
-    if not history["designs"]:
+    if history["last_rise"] is None:
         return f"- {label}: no complete design."
     verdict = (
         "flattened (no rise over its last third)"
         if history["flattened"]
         else "still rising in its last third: not converged"
     )
+    pruned = history["designs"] - history["complete"]
+    stopped = f" ({pruned} stopped early by the pruner)" if pruned else ""
     return (
-        f"- {label}: {history['designs']} designs, best {history['running_best'][-1]:.3f} "
-        f"({history['score']}), last rise at design {history['last_rise']}: {verdict}."
+        f"- {label}: {history['designs']} designs{stopped}, best "
+        f"{history['running_best'][-1]:.3f} ({history['score']}), last rise at design "
+        f"{history['last_rise']}: {verdict}."
     )
 
 
@@ -694,10 +711,12 @@ def history_figure(name: str, scale: Scale, histories: dict[str, dict[str, Any]]
     ax = fig.add_subplot()
     for i, (label, h) in enumerate(histories.items()):
         x = np.arange(1, h["designs"] + 1)
-        ax.plot(x, h["values"], "o", color=f"C{i}", alpha=0.35, ms=3)
+        values = np.array([np.nan if v is None else v for v in h["values"]], dtype=float)
+        best = np.array([np.nan if v is None else v for v in h["running_best"]], dtype=float)
+        ax.plot(x, values, "o", color=f"C{i}", alpha=0.35, ms=3)
         state = "flattened" if h["flattened"] else "still rising"
-        ax.step(x, h["running_best"], where="post", color=f"C{i}", label=f"{label} ({state})")
-    ax.set_xlabel("designs evaluated")
+        ax.step(x, best, where="post", color=f"C{i}", label=f"{label} ({state})")
+    ax.set_xlabel("designs evaluated (pruned ones: no dot)")
     ax.set_ylabel("search value (dots) and running best")
     ax.set_title(f"searches, scale {scale.name!r}")
     ax.legend(fontsize=8)

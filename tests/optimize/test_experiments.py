@@ -62,7 +62,13 @@ def test_pooled_rates_count_every_seeds_episodes():
 
 @pytest.mark.parametrize(
     ("values", "last_rise", "flattened"),
-    [([0.1, 0.5, 0.3, 0.5, 0.2, 0.4], 2, True), ([0.1, 0.2, 0.3], 3, False), ([0.4], 1, False)],
+    [
+        ([0.1, 0.5, 0.3, 0.5, 0.2, 0.4], 2, True),
+        ([0.1, 0.2, 0.3], 3, False),
+        ([0.4], 1, False),
+        ([None, 0.2, None, None, None, 0.6, None], 6, False),  # None: stopped by the pruner
+        ([None, 0.6, None, None, None, None], 2, True),
+    ],
 )
 def test_search_history_says_whether_the_running_best_flattened(
     tmp_path, values, last_rise, flattened
@@ -78,9 +84,17 @@ def test_search_history_says_whether_the_running_best_flattened(
     )
     space = {"torso": optuna.distributions.FloatDistribution(-0.1, 0.1)}
     for v in values:
-        study.add_trial(
-            optuna.trial.create_trial(params={"torso": 0.0}, distributions=space, value=v)
-        )
+        if v is None:  # a pruned trial: its rate at a rung, no value
+            pruned = optuna.trial.TrialState.PRUNED
+            trial = optuna.trial.create_trial(
+                params={"torso": 0.0},
+                distributions=space,
+                state=pruned,
+                intermediate_values={6: 0.9},
+            )
+        else:
+            trial = optuna.trial.create_trial(params={"torso": 0.0}, distributions=space, value=v)
+        study.add_trial(trial)
     study.add_trial(
         optuna.trial.create_trial(
             params={"torso": 0.0}, distributions=space, state=optuna.trial.TrialState.FAIL
@@ -90,7 +104,8 @@ def test_search_history_says_whether_the_running_best_flattened(
     (tmp_path / "best.json").write_text(json.dumps(best))
     history = X.search_history(tmp_path)
     assert history["values"] == values and history["designs"] == len(values)
-    assert history["running_best"][-1] == max(values)
+    assert history["complete"] == sum(v is not None for v in values)
+    assert history["running_best"][-1] == max(v for v in values if v is not None)
     assert (history["last_rise"], history["flattened"]) == (last_rise, flattened)
     assert history["score"] == "timed"
     line = X.history_line("the search", history)
@@ -140,7 +155,7 @@ def test_scales_grow_from_tiny_to_the_paper():
 #: The base runs' numbers as each scale wrote them before they came from magic run's presets:
 #: episodes, training steps, batch, image side, encoder, workers (= designs at once), budget,
 #: search episodes, top k and its episodes. The searches of small and medium grew from the
-#: presets' 20 and 40 designs to 60 and 120 (Scale.search_budget, issue 13: long enough to
+#: presets' 20 and 40 designs to 60 and 120 (Scale.search, issue 13: long enough to
 #: converge).
 BASE_NUMBERS = {
     "tiny": (16, 30, 16, 32, "small", 2, 3, 2, 1, 4),
