@@ -207,15 +207,8 @@ def test_timed_score_is_success_averaged_over_every_step_budget():
 def test_timed_search_ranks_equal_successes_by_speed(tmp_path):
     """--score timed: designs that all succeed score by how soon, the fastest is named best; the
     per-task rates stay success rates; a study resumed with the other score is refused."""
-    cfg = SearchConfig(
-        objective="expert",
-        score="timed",
-        sampler="random",
-        budget=6,
-        episodes=4,
-        top_k=2,
-        top_k_episodes=4,
-        out=tmp_path,
+    cfg = pruned_config(
+        tmp_path, score="timed", sampler="random", pruner="none", budget=6, episodes=4, top_k=2
     )
     summary = search(cfg, evaluator=always_succeeds)
     trials = open_study(cfg).trials
