@@ -78,24 +78,7 @@ def main() -> None:
         row["morph"] = design.to_dict()
         rows.append(row)
     gain, base = manipulation["manipulation-optimised"], manipulation["human"]
-    top = {
-        group: [
-            {
-                "rank": i + 1,
-                "trial": d["trial"],
-                "value": d["value"],
-                **{
-                    f"{link} [cm]": v
-                    for link, v in zip(
-                        LINKS, X.lengths_cm(Morphology.from_any(d["morph"])), strict=True
-                    )
-                },
-            }
-            for i, d in enumerate(best["top_k"])
-        ]
-        for group, best in searches.items()
-    }
-    human_cm = X.lengths_cm(Morphology.human())
+    top, top_lines = X.top_designs(searches)
     notes = [
         f"Pooled over {scale.train_seeds} training seed(s), {scale.eval_episodes} held-out "
         "episodes per task and seed. Manipulation (pick, place, close pooled): "
@@ -104,20 +87,7 @@ def main() -> None:
         + ("apart: a finding." if X.separated(gain, base) else "overlap: within the noise."),
         *(X.history_line(f"the {g} search", h) for g, h in histories.items()),
         "",
-        "Top designs of each search (re-evaluated on its top-k episodes), link lengths [cm], "
-        f"human: {', '.join(f'{v:.1f}' for v in human_cm)}; Σ after the torso = the links "
-        "beyond the torso:",
-        "",
-        "| search | rank | trial | value | " + " | ".join(LINKS) + " | Σ after the torso |",
-        "|---|---|---|---|" + "---|" * (len(LINKS) + 1),
-        *(
-            f"| {group} | {d['rank']} | {d['trial']} | {d['value']:.3f} | "
-            + " | ".join(f"{d[f'{link} [cm]']:.1f}" for link in LINKS)
-            + f" | {sum(d[f'{link} [cm]'] for link in LINKS[1:]):.1f} |"
-            for group, designs_ in top.items()
-            for d in designs_
-        ),
-        f"| human | | | | {' | '.join(f'{v:.1f}' for v in human_cm)} | {sum(human_cm[1:]):.1f} |",
+        *top_lines,
     ]
     X.write_result(
         NAME,

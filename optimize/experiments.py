@@ -377,6 +377,48 @@ def history_line(label: str, history: dict[str, Any]) -> str:
     )
 
 
+def top_designs(
+    searches: Mapping[str, dict[str, Any]],
+) -> tuple[dict[str, list[dict[str, Any]]], list[str]]:
+    """Each search's re-evaluated top designs (its ``best.json``'s ``top_k``) with their link
+    lengths [cm], and the lines of a table of them beside the human design's, with the sum of the
+    links after the torso (what "shorter links" is read from)."""
+    rows = {
+        group: [
+            {
+                "rank": i + 1,
+                "trial": d["trial"],
+                "value": d["value"],
+                **{
+                    f"{link} [cm]": v
+                    for link, v in zip(
+                        LINKS, lengths_cm(Morphology.from_any(d["morph"])), strict=True
+                    )
+                },
+            }
+            for i, d in enumerate(best["top_k"])
+        ]
+        for group, best in searches.items()
+    }
+    human = lengths_cm(Morphology.human())
+    lines = [
+        "Top designs of each search (re-evaluated on its top-k episodes), link lengths [cm]; "
+        "after the torso: the sum of the links beyond it.",
+        "",
+        "| search | rank | trial | value | " + " | ".join(LINKS) + " | after the torso |",
+        "|---|---|---|---|" + "---|" * (len(LINKS) + 1),
+        *(
+            f"| {group} | {d['rank']} | {d['trial']} | {d['value']:.3f} | "
+            + " | ".join(f"{d[f'{link} [cm]']:.1f}" for link in LINKS)
+            + f" | {sum(d[f'{link} [cm]'] for link in LINKS[1:]):.1f} |"
+            for group, designs in rows.items()
+            for d in designs
+        ),
+        f"| human | | | | {' | '.join(f'{v:.1f}' for v in human)} | {sum(human[1:]):.1f} |",
+    ]
+    return rows, lines
+
+
 def best_design(best: dict[str, Any]) -> Morphology:
     """The design a search names: the first of its re-evaluated top k."""
     return Morphology.from_any(best["top_k"][0]["morph"])

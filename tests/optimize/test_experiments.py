@@ -112,6 +112,30 @@ def test_search_history_says_whether_the_running_best_flattened(
     assert ("flattened" in line) == flattened and f"last rise at design {last_rise}" in line
 
 
+def test_top_designs_list_each_searchs_designs_with_their_lengths():
+    """D's table of top designs: every search's re-evaluated designs in rank order, their link
+    lengths in cm and the sum after the torso, then the human design's row."""
+    short = Morphology.from_any({"bicep": -0.05, "forearm": -0.1})
+    searches = {
+        "reach": {"top_k": [{"trial": 4, "value": 0.5, "morph": short.to_dict()}]},
+        "manipulation": {
+            "top_k": [
+                {"trial": 0, "value": 0.25, "morph": Morphology.human().to_dict()},
+                {"trial": 7, "value": 0.125, "morph": short.to_dict()},
+            ]
+        },
+    }
+    rows, lines = X.top_designs(searches)
+    assert [(d["rank"], d["trial"]) for d in rows["manipulation"]] == [(1, 0), (2, 7)]
+    assert rows["reach"][0]["bicep [cm]"] == pytest.approx(30.0)  # 35 cm − 5 cm
+    table = [line for line in lines if line.startswith("| ")]
+    assert table[0].startswith("| search | rank | trial | value | torso |")
+    assert table[1].startswith("| reach | 1 | 4 | 0.500 | 55.0 | 10.0 | 30.0 | 10.0 | 22.0 |")
+    assert table[1].endswith("| 94.0 |")  # 109 cm after the torso, 15 cm shorter
+    assert table[-1].startswith("| human |") and table[-1].endswith("| 109.0 |")
+    assert len(table) == 1 + 3 + 1
+
+
 def test_every_scale_is_consistent():
     """The data sizes grow, the targeted policies' largest size is a real collection, and the
     paper scale carries the paper's numbers."""
