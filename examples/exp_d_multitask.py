@@ -77,14 +77,14 @@ def main() -> None:
         row |= {f"{task} occluded": hidden[task] for task in TASKS}
         row["morph"] = design.to_dict()
         rows.append(row)
-    gain, base = manipulation["manipulation-optimised"], manipulation["human"]
+    optimised, human = manipulation["manipulation-optimised"], manipulation["human"]
     top, top_lines = X.top_designs(searches)
     notes = [
         f"Pooled over {scale.train_seeds} training seed(s), {scale.eval_episodes} held-out "
         "episodes per task and seed. Manipulation (pick, place, close pooled): "
-        f"manipulation-optimised {gain['success']:.3f} against human {base['success']:.3f}, "
+        f"manipulation-optimised {optimised['success']:.3f} against human {human['success']:.3f}, "
         "intervals "
-        + ("apart: a finding." if X.separated(gain, base) else "overlap: within the noise."),
+        + ("apart: a finding." if X.separated(optimised, human) else "overlap: within the noise."),
         *(X.history_line(f"the {g} search", h) for g, h in histories.items()),
         "",
         *top_lines,
@@ -104,7 +104,7 @@ def main() -> None:
         ],
         notes=notes,
         train_seeds=scale.train_seeds,
-        manipulation_separated=X.separated(gain, base),
+        manipulation_separated=X.separated(optimised, human),
         top_designs=top,
         searches=histories,
     )

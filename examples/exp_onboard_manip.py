@@ -138,7 +138,8 @@ ARMS: dict[str, dict[str, Any]] = {
         "steps_factor": 3,
     },
     # the default arm with encoder R keeping where things are: a spatial soft-argmax of 32
-    # keypoints (Levine et al. 2016), or CoordConv's two pixel-coordinate channels; not yet run
+    # keypoints (Levine et al. 2016; not yet run on these tasks), or CoordConv's two
+    # pixel-coordinate channels (docs/results.md, "CoordConv channels for encoder R")
     "perturb-all-target-3x-keypoint": {
         "rotation_action": "target",
         "perturb_frames": 32,
@@ -165,7 +166,7 @@ ARMS: dict[str, dict[str, Any]] = {
     # the default arm with action chunks (ACT, Zhao et al. 2023): the head predicts the next 8
     # actions, and each step executes the temporal ensemble of the last 8 chunks' predictions,
     # against the closed-loop drift of a one-frame π_R (and place's "just before / just after"
-    # the release); not yet run
+    # the release; docs/results.md, "Action chunks")
     "perturb-all-target-3x-chunk8": {
         "rotation_action": "target",
         "perturb_frames": 32,
@@ -280,7 +281,8 @@ DERIVED: dict[str, dict[str, Any]] = {
         "dagger": {"rounds": 1, "beta": 0.3, "max_steps": 150, "labels": "patient"},
     },
     "perturb-all-target-3x-ema-finetune": {"start": "perturb-all-target-3x-ema"},
-    # the restart with the average on the coordinate channels' network (not yet run)
+    # the restart with the average on the coordinate channels' network (docs/results.md, "The
+    # coordinate channels with the average and the restart": worse than either alone)
     "perturb-all-target-3x-coord-ema-finetune": {"start": "perturb-all-target-3x-coord-ema"},
 }
 for _name, _fields in DERIVED.items():  # the start's data and training fields, then its own

@@ -25,7 +25,6 @@ import numpy as np
 import optuna
 
 from morphgym import Morphology
-from morphgym.constants import MAX_EPISODE_STEPS
 from optimize.errors import SearchError
 from optimize.evaluate import EvalResult
 
@@ -156,16 +155,9 @@ class Progress:
 
     @property
     def speed(self) -> float:
-        """Mean over the tasks and episodes of the step budget left at success (0 for a failure)."""
-        return float(
-            np.mean(
-                [
-                    (1.0 - steps / MAX_EPISODE_STEPS) if success else 0.0
-                    for r in self.results.values()
-                    for success, steps in zip(r.successes, r.steps, strict=True)
-                ]
-            )
-        )
+        """Mean over the tasks of the timed rate (``EvalResult.timed_rate``): how soon the
+        successes came, 0 for failures."""
+        return float(np.mean([r.timed_rate for r in self.results.values()]))
 
     @property
     def rung_value(self) -> float:
