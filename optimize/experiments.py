@@ -107,14 +107,27 @@ class Scale:
         )
 
     @property
+    def steps_factor(self) -> int:
+        """How many times the paper's PRISM steps the project's PRISM trains below the paper's
+        scale: 3, as the base run (30 000 steps at ``small`` against the paper PRISM's 10 000,
+        which made π_R work on reach) and π_R's manipulation default at D's data
+        (``examples/exp_onboard_manip.py``'s ``perturb-all-target-3x``, docs/results.md); 1 with
+        the paper's PRISM and at the paper's scale, which keep the paper's steps."""
+        return 3 if self.prism == "project" and self.name != "paper" else 1
+
+    @property
     def multitask_train_steps(self) -> int:
-        """Experiment D's training steps. With the project's PRISM 3× ``multitask_steps``: π_R's
-        manipulation default at D's data (``examples/exp_onboard_manip.py``'s
-        ``perturb-all-target-3x``, docs/results.md), except at the paper's scale, which keeps
-        the paper's steps; the paper's PRISM trains ``multitask_steps`` (D's tables before
-        2026-12-20)."""
-        factor = 3 if self.prism == "project" and self.name != "paper" else 1
-        return self.multitask_steps * factor
+        """Experiment D's training steps: ``multitask_steps`` × :attr:`steps_factor` (the paper's
+        PRISM's steps made D's tables before 2026-12-20)."""
+        return self.multitask_steps * self.steps_factor
+
+    @property
+    def target_train_steps(self) -> int:
+        """The targeted policies' training steps: ``target_steps`` × :attr:`steps_factor`, so that
+        π^T on the largest data size passes over its data about as often as the base run's π_R
+        over its own (800 demonstrations, 6000 × 64 samples at ``small``: ~7 passes, π_R ~6;
+        2000 steps, A's and B's tables before 2026-12-21, gave π^T ~2.5)."""
+        return self.target_steps * self.steps_factor
 
     @property
     def workers(self) -> int:
@@ -440,7 +453,7 @@ def targeted_policies(scale: Scale, design: Morphology, episodes: int) -> list[P
     cfg = scale.base.updated(
         out=scale.root / "targeted" / design_key(design) / f"n{episodes}",
         collect={"episodes": episodes, "morph": json.dumps(design.to_dict())},
-        train={"steps": scale.target_steps},
+        train={"steps": scale.target_train_steps},
     )
     timer = StageTimer({})
     folders = collect_stage(cfg, timer)

@@ -236,6 +236,10 @@ def test_the_papers_prism_is_one_flag_away(tmp_path):
     assert small.multitask_train_steps == 18_000
     assert dataclasses.replace(small, prism="paper").multitask_train_steps == 6000
     assert X.SCALES["paper"].multitask_train_steps == 500_000
+    # so do the targeted policies π^T (A and B)
+    assert small.target_train_steps == 6000
+    assert dataclasses.replace(small, prism="paper").target_train_steps == 2000
+    assert X.SCALES["paper"].target_train_steps == 200_000
     assert paper.results == Path("docs/results")
 
 
