@@ -125,8 +125,8 @@ class Scale:
     def target_train_steps(self) -> int:
         """The targeted policies' training steps: ``target_steps`` × :attr:`steps_factor`, so that
         π^T on the largest data size passes over its data about as often as the base run's π_R
-        over its own (800 demonstrations, 6000 × 64 samples at ``small``: ~7 passes, π_R ~6;
-        2000 steps, A's and B's tables before 2026-12-21, gave π^T ~2.5)."""
+        over its own (at ``small``, 6000 × 64 samples: ~8 passes over 800 demonstrations' 49 k
+        samples, π_R ~6 over 324 k; 2000 steps, A's and B's tables before 2026-12-21: ~2.6)."""
         return self.target_steps * self.steps_factor
 
     @property
