@@ -657,7 +657,13 @@ def write_result(
     rows = list(table)
     payload = {
         "experiment": name,
-        "scale": dataclasses.asdict(scale) | {"base": dataclasses.asdict(scale.base)},
+        "scale": dataclasses.asdict(scale)
+        | {
+            "base": dataclasses.asdict(scale.base),
+            # the steps its policies trained, where the PRISM scales the fields above
+            "target_train_steps": scale.target_train_steps,
+            "multitask_train_steps": scale.multitask_train_steps,
+        },
         "written": time.strftime("%Y-%m-%d %H:%M"),
         "wall_s": round(time.time() - _STARTED),
         "rows": rows,

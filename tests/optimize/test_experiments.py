@@ -312,6 +312,9 @@ def test_experiment_scripts_write_their_results(tmp_path):
         assert 0.0 <= r["goal occluded"] < 1.0  # the goal is seen in some frame of every design
     a = json.loads((tmp_path / "out" / "a_surrogate_fidelity.json").read_text())
     assert [r["design"] for r in a["rows"]] == ["human", "best", "random 0"]
+    # π^T trained the steps its json says: 3× target_steps with the project's PRISM
+    targeted = json.loads((tmp_path / "runs/tiny/targeted/human/n8/policy/config.json").read_text())
+    assert targeted["steps"] == a["scale"]["target_train_steps"] == 3 * a["scale"]["target_steps"]
     # the second script found the base run of the first one on disk
     assert "already in" in logs["a_surrogate_fidelity"]
     assert "skipping" in logs["a_surrogate_fidelity"]
