@@ -108,11 +108,12 @@ class Scale:
 
     @property
     def steps_factor(self) -> int:
-        """How many times the paper's PRISM steps the project's PRISM trains below the paper's
-        scale: 3, as the base run (30 000 steps at ``small`` against the paper PRISM's 10 000,
-        which made π_R work on reach) and π_R's manipulation default at D's data
-        (``examples/exp_onboard_manip.py``'s ``perturb-all-target-3x``, docs/results.md); 1 with
-        the paper's PRISM and at the paper's scale, which keep the paper's steps."""
+        """How many times the steps of A–D's older tables the project's PRISM trains D's and the
+        targeted policies below the paper's scale: 3, as the base run's steps grew 3× when π_R
+        began to work on reach (the ``small`` preset's 10 000 became 30 000, for either PRISM)
+        and as π_R's manipulation default at D's data (``examples/exp_onboard_manip.py``'s
+        ``perturb-all-target-3x``, docs/results.md); 1 with the paper's PRISM and at the paper's
+        scale, which keep those steps."""
         return 3 if self.prism == "project" and self.name != "paper" else 1
 
     @property
