@@ -5,6 +5,8 @@ demonstrations alone) is trained on each of the scale's data sizes and scored on
 The paper: +18.95 % success at equal data, and 25× less data for equal success, for the optimised
 design. Each π^T is trained with ``--train-seeds`` seeds on the same demonstrations, and each point
 pools them (Wilson intervals); a gap at a data size counts where the two intervals separate.
+The table also gives each design's reach occlusion rate (`magic inspect`): the share of the goal
+that its own body hides from its head camera over 8 expert episodes.
 
     python examples/exp_b_data_efficiency.py --scale small    # docs/results/b_data_efficiency.*
 """
@@ -36,6 +38,7 @@ def main() -> None:
     rows, curves = [], {}
     for name, design in designs.items():
         curves[name] = []
+        hidden = X.occlusion(scale, design)["reach"]  # what its head camera cannot see
         for n in sizes:
             result = X.pooled_success(scale, X.targeted_policies(scale, design, n), design)
             curves[name].append(result)
@@ -47,6 +50,7 @@ def main() -> None:
                     "95 % CI": result["ci95"],
                     "per seed": result["per_seed"],
                     "deltas [cm]": X.fmt_design(design),
+                    "goal occluded": hidden,
                 }
             )
     human = [r["success"] for r in curves["human"]]
@@ -68,7 +72,7 @@ def main() -> None:
         NAME,
         scale,
         rows,
-        ["design", "deltas [cm]", "demonstrations", "π^T success", "95 % CI"],
+        ["design", "deltas [cm]", "demonstrations", "π^T success", "95 % CI", "goal occluded"],
         notes=notes,
         separated_at=apart,
         train_seeds=scale.train_seeds,
