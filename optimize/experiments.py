@@ -76,6 +76,10 @@ class Scale:
     # training seeds of every policy a finding compares (the run's seed, +1, …): the first
     # trains the searches' surrogate, each scores the final designs (seed_policies)
     train_seeds: int = 2
+    # the first episode seed of the final evaluations. The searches score episode k on seed
+    # HELD_OUT_SEED + k too, so with the default the chosen designs' rates are read on the
+    # episodes they were chosen on; a seed ≥ HELD_OUT_SEED + 10⁶ gives episodes no search saw
+    eval_seed: int = HELD_OUT_SEED
 
     def __post_init__(self) -> None:
         if self.name not in PRESETS:
@@ -84,6 +88,11 @@ class Scale:
             raise OptimizeError(f"Scale: prism {self.prism!r}; valid: {sorted(PRISM_CONFIGS)}")
         if self.train_seeds < 1:
             raise OptimizeError(f"Scale: train_seeds must be >= 1, got {self.train_seeds}")
+        if self.eval_seed < HELD_OUT_SEED:
+            raise OptimizeError(
+                f"Scale: eval_seed must be >= {HELD_OUT_SEED} (the held-out episodes; below it "
+                f"lie the demonstrations' seeds), got {self.eval_seed}"
+            )
 
     @property
     def preset(self) -> RunConfig:
@@ -141,11 +150,11 @@ class Scale:
         return self.preset.collect.image_size
 
     def eval_config(self, mode: str) -> EvalConfig:
-        """The final evaluations: ``eval_episodes`` held-out episodes from ``HELD_OUT_SEED``."""
+        """The final evaluations: ``eval_episodes`` held-out episodes from :attr:`eval_seed`."""
         return EvalConfig(
             mode=mode,  # type: ignore[arg-type]
             episodes=self.eval_episodes,
-            seed=HELD_OUT_SEED,
+            seed=self.eval_seed,
             workers=self.workers,
             image_size=self.image_size,
         )
@@ -237,15 +246,25 @@ class ExperimentArgs:
             "searches' surrogate; each scores the final designs, pooled with Wilson intervals)"
         ),
     ] = Scale.train_seeds
+    eval_seed: Annotated[
+        int,
+        tyro.conf.arg(
+            help="first episode seed of the final evaluations (>= 1e6, held out from the "
+            "demonstrations); the searches score episodes from 1e6, so e.g. 2e6 reads every "
+            "final rate on episodes no search chose a design on"
+        ),
+    ] = Scale.eval_seed
 
     def chosen(self) -> Scale:
-        """``SCALES[scale]`` with these run folders, result folder, PRISM and training seeds."""
+        """``SCALES[scale]`` with these run folders, result folder, PRISM, training seeds and
+        evaluation seed."""
         return dataclasses.replace(
             SCALES[self.scale],
             runs=self.runs,
             results=self.results,
             prism=self.prism,
             train_seeds=self.train_seeds,
+            eval_seed=self.eval_seed,
         )
 
 

@@ -253,6 +253,19 @@ def test_the_command_line_names_every_scale_and_refuses_others(capsys):
     assert "huge" in capsys.readouterr().err
 
 
+def test_the_final_evaluations_episodes_are_an_option():
+    """``--eval-seed`` moves the final evaluations (and so their cache files' names) to other
+    held-out episodes; the default is the searches' first episode, and a seed among the
+    demonstrations' is refused with the value named."""
+    default = X.parse_args(None, ["--scale", "tiny"])
+    assert default.eval_config("onboard").seed == X.HELD_OUT_SEED == default.eval_seed
+    fresh = X.parse_args(None, ["--scale", "tiny", "--eval-seed", "2000000"])
+    assert fresh.eval_config("privileged").seed == 2_000_000
+    assert fresh.eval_config("privileged").episodes == default.eval_episodes
+    with pytest.raises(X.OptimizeError, match=r"eval_seed must be >= 1000000.*got 999"):
+        dataclasses.replace(default, eval_seed=999)
+
+
 @pytest.mark.slow
 def test_experiment_scripts_write_their_results(tmp_path):
     """Each example script at the tiny scale writes its table, numbers and figure, and a second
