@@ -254,9 +254,9 @@ def test_the_command_line_names_every_scale_and_refuses_others(capsys):
 
 
 def test_the_final_evaluations_episodes_are_an_option():
-    """``--eval-seed`` moves the final evaluations (and so their cache files' names) to other
-    held-out episodes; the default is the searches' first episode, and a seed among the
-    demonstrations' is refused with the value named."""
+    """``--eval-seed`` moves the final evaluations to other held-out episodes; the default is the
+    searches' first episode, and a seed among the demonstrations' is refused with the value
+    named."""
     default = X.parse_args(None, ["--scale", "tiny"])
     assert default.eval_config("onboard").seed == X.HELD_OUT_SEED == default.eval_seed
     fresh = X.parse_args(None, ["--scale", "tiny", "--eval-seed", "2000000"])
