@@ -44,7 +44,7 @@ def main() -> None:
             cfg.out / f"search_{group}",
             group,
             "onboard",
-            scale.multitask_budget,
+            scale.own_budget(scale.multitask_budget),
             scale.multitask_search_episodes,
             top_k=3,
             pruner="none",  # a few episodes a task already

@@ -80,6 +80,11 @@ class Scale:
     # HELD_OUT_SEED + k too, so with the default the chosen designs' rates are read on the
     # episodes they were chosen on; a seed ≥ HELD_OUT_SEED + 10⁶ gives episodes no search saw
     eval_seed: int = HELD_OUT_SEED
+    # designs of each search an experiment runs beyond the base run's (C's two timed searches,
+    # D's reach and manipulation searches); None: the scale's (own_budget). A larger budget
+    # resumes a finished search where it stopped; the base run's search (A's and B's design)
+    # keeps the scale's budget
+    search_budget: int | None = None
 
     def __post_init__(self) -> None:
         if self.name not in PRESETS:
@@ -93,6 +98,16 @@ class Scale:
                 f"Scale: eval_seed must be >= {HELD_OUT_SEED} (the held-out episodes; below it "
                 f"lie the demonstrations' seeds), got {self.eval_seed}"
             )
+        if self.search_budget is not None and self.search_budget < 1:
+            raise OptimizeError(
+                f"Scale: search_budget must be >= 1 design (or None: the scale's), "
+                f"got {self.search_budget}"
+            )
+
+    def own_budget(self, default: int) -> int:
+        """Designs of each search an experiment runs itself: :attr:`search_budget` where given,
+        else the scale's ``default`` (C: the base search's budget, D: ``multitask_budget``)."""
+        return default if self.search_budget is None else self.search_budget
 
     @property
     def preset(self) -> RunConfig:
@@ -254,10 +269,17 @@ class ExperimentArgs:
             "final rate on episodes no search chose a design on"
         ),
     ] = Scale.eval_seed
+    search_budget: Annotated[
+        int | None,
+        tyro.conf.arg(
+            help="designs of each search the script runs beyond the base run's (C's two, D's "
+            "two); default: the scale's. A larger one resumes a finished search"
+        ),
+    ] = Scale.search_budget
 
     def chosen(self) -> Scale:
-        """``SCALES[scale]`` with these run folders, result folder, PRISM, training seeds and
-        evaluation seed."""
+        """``SCALES[scale]`` with these run folders, result folder, PRISM, training seeds,
+        evaluation seed and search budget."""
         return dataclasses.replace(
             SCALES[self.scale],
             runs=self.runs,
@@ -265,6 +287,7 @@ class ExperimentArgs:
             prism=self.prism,
             train_seeds=self.train_seeds,
             eval_seed=self.eval_seed,
+            search_budget=self.search_budget,
         )
 
 

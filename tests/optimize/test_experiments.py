@@ -266,6 +266,21 @@ def test_the_final_evaluations_episodes_are_an_option():
         dataclasses.replace(default, eval_seed=999)
 
 
+def test_the_experiments_own_search_budget_is_an_option():
+    """``--search-budget`` sets the designs of the searches an experiment runs itself (C's, D's),
+    for either kind of budget; without it each keeps the scale's, and zero designs is refused."""
+    small = X.parse_args(None, ["--scale", "small"])
+    assert small.search_budget is None
+    assert small.own_budget(small.base.search.budget) == 60
+    assert small.own_budget(small.multitask_budget) == 40
+    longer = X.parse_args(None, ["--scale", "small", "--search-budget", "120"])
+    assert longer.own_budget(small.base.search.budget) == 120
+    assert longer.own_budget(small.multitask_budget) == 120
+    assert longer.base.search.budget == 60  # the base run's search is A's and B's: unchanged
+    with pytest.raises(X.OptimizeError, match=r"search_budget must be >= 1 design.*got 0"):
+        dataclasses.replace(small, search_budget=0)
+
+
 @pytest.mark.slow
 def test_experiment_scripts_write_their_results(tmp_path):
     """Each example script at the tiny scale writes its table, numbers and figure, and a second
@@ -331,6 +346,24 @@ def test_experiment_scripts_write_their_results(tmp_path):
     # the second script found the base run of the first one on disk
     assert "already in" in logs["a_surrogate_fidelity"]
     assert "skipping" in logs["a_surrogate_fidelity"]
+
+    # --search-budget resumes C's two finished searches to more designs; the base run's search,
+    # whose design A and B read, keeps the scale's budget
+    script = next((ROOT / "examples").glob("exp_c_privileged_objective.py"))
+    proc = subprocess.run(
+        [sys.executable, str(script), *args, "--search-budget", "4"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.count("resuming study") == 2, proc.stdout[-3000:]
+    longer = json.loads((tmp_path / "out" / "c_privileged_objective.json").read_text())
+    assert [h["designs"] for h in longer["searches"].values()] == [4, 4]
+    for name, history in longer["searches"].items():  # the first 3 designs are the same trials
+        assert history["values"][:3] == c["searches"][name]["values"], name
+    assert json.loads((tmp_path / "runs/tiny/base/search/best.json").read_text())["complete"] == 3
 
     # Evaluations are kept beside the policy: C's score of the human design is A's, read back; a
     # changed checkpoint is evaluated afresh.
