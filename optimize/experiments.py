@@ -33,6 +33,9 @@ ScaleName = Literal["tiny", "small", "medium", "paper"]  # the keys of SCALES
 #: When this process began: a result's ``wall_s`` is the wall time of the script's invocation that
 #: wrote it (a resumed script's covers only what it had left to do).
 _STARTED = time.time()
+#: The final evaluations' first episode seed by default: 10⁶ above the held-out episodes the
+#: searches score (``Scale.eval_seed``).
+FRESH_SEED = HELD_OUT_SEED + 1_000_000
 #: ``project`` is what made π_R work (beyond the paper), ``paper`` the paper's PRISM (row 0).
 PrismName = Literal["project", "paper"]
 #: PRISM's configuration in every run of the experiments, as :meth:`RunConfig.updated` takes it.
@@ -76,10 +79,11 @@ class Scale:
     # training seeds of every policy a finding compares (the run's seed, +1, …): the first
     # trains the searches' surrogate, each scores the final designs (seed_policies)
     train_seeds: int = 2
-    # the first episode seed of the final evaluations. The searches score episode k on seed
-    # HELD_OUT_SEED + k too, so with the default the chosen designs' rates are read on the
-    # episodes they were chosen on; a seed ≥ HELD_OUT_SEED + 10⁶ gives episodes no search saw
-    eval_seed: int = HELD_OUT_SEED
+    # the first episode seed of the final evaluations: FRESH_SEED by default, episodes no search
+    # saw (a search scores a design's episode k on seed HELD_OUT_SEED + seed + k, k < 10⁶); with
+    # HELD_OUT_SEED (the default until 2026-12-21) a chosen design's rate is read on the episodes
+    # it was chosen on
+    eval_seed: int = FRESH_SEED
     # designs of each search an experiment runs beyond the base run's (C's two timed searches,
     # D's reach and manipulation searches); None: the scale's (own_budget). A larger budget
     # resumes a finished search where it stopped; the base run's search (A's and B's design)
@@ -265,8 +269,9 @@ class ExperimentArgs:
         int,
         tyro.conf.arg(
             help="first episode seed of the final evaluations (>= 1e6, held out from the "
-            "demonstrations); the searches score episodes from 1e6, so e.g. 2e6 reads every "
-            "final rate on episodes no search chose a design on"
+            "demonstrations); the searches score episodes from 1e6, so the default 2e6 reads "
+            "every final rate on episodes no search chose a design on, and 1e6 (the default "
+            "until 2026-12-21) on the searches' own"
         ),
     ] = Scale.eval_seed
     search_budget: Annotated[

@@ -254,14 +254,15 @@ def test_the_command_line_names_every_scale_and_refuses_others(capsys):
 
 
 def test_the_final_evaluations_episodes_are_an_option():
-    """``--eval-seed`` moves the final evaluations to other held-out episodes; the default is the
-    searches' first episode, and a seed among the demonstrations' is refused with the value
-    named."""
+    """``--eval-seed`` moves the final evaluations to other held-out episodes; the default lies
+    10⁶ above the searches' first episode, and a seed among the demonstrations' is refused with
+    the value named."""
     default = X.parse_args(None, ["--scale", "tiny"])
-    assert default.eval_config("onboard").seed == X.HELD_OUT_SEED == default.eval_seed
-    fresh = X.parse_args(None, ["--scale", "tiny", "--eval-seed", "2000000"])
-    assert fresh.eval_config("privileged").seed == 2_000_000
-    assert fresh.eval_config("privileged").episodes == default.eval_episodes
+    assert default.eval_config("onboard").seed == X.FRESH_SEED == default.eval_seed
+    assert X.FRESH_SEED == X.HELD_OUT_SEED + 1_000_000
+    searched = X.parse_args(None, ["--scale", "tiny", "--eval-seed", "1000000"])
+    assert searched.eval_config("privileged").seed == X.HELD_OUT_SEED
+    assert searched.eval_config("privileged").episodes == default.eval_episodes
     with pytest.raises(X.OptimizeError, match=r"eval_seed must be >= 1000000.*got 999"):
         dataclasses.replace(default, eval_seed=999)
 
@@ -372,7 +373,7 @@ def test_experiment_scripts_write_their_results(tmp_path):
         tmp_path / "runs/tiny/base/policy",
         Morphology.human(),
     )
-    cached = policy / "evals" / f"human_reach_onboard_{scale.eval_episodes}_{X.HELD_OUT_SEED}.json"
+    cached = policy / "evals" / f"human_reach_onboard_{scale.eval_episodes}_{X.FRESH_SEED}.json"
     saved = json.loads(cached.read_text())
     assert saved["result"]["success"] == c["rows"][2]["π_R per seed"][0]
     assert c["rows"][2]["π_R success"] == a["rows"][0]["π_R"]  # pooled over the same two seeds
