@@ -388,10 +388,17 @@ def search_history(out: Path) -> dict[str, Any]:
     count at its last rise, and whether it had flattened: the running best did not rise over the
     last third of the designs (``flattened``). With noisy values the running best creeps up by
     chance too, so a rise late says "not converged", and no rise is what a converged search looks
-    like, not proof of one."""
+    like, not proof of one.
+
+    How far it rose over the last third (``late_rise``) is set against ``noise``, a bound on the
+    standard error of one design's value at the best's level v: sqrt(v (1 − v) / n) for a mean of
+    n per-episode scores in [0, 1] (``episodes``: the search's full episodes a design, times its
+    tasks; a mean over tasks of equal episodes has at most that variance too). ``flat_in_noise``:
+    it flattened, or its late rise is below that bound, i.e. the running best no longer moves by
+    more than one design's own noise, which a maximum over ever more noisy values keeps gaining."""
     import optuna
 
-    from optimize.search import study_storage
+    from optimize.search import TASK_GROUPS, study_storage
 
     best = json.loads((out / "best.json").read_text())
     study = optuna.load_study(study_name=best["study"], storage=study_storage(out))
@@ -407,13 +414,23 @@ def search_history(out: Path) -> dict[str, Any]:
         running.append(v if last is None else last if v is None else max(last, v))
     top = running[-1] if running else None
     last_rise = 1 + next((i for i, v in enumerate(running) if v == top), 0)
+    flattened = top is not None and last_rise <= len(values) * 2 / 3
+    episodes = best["config"]["episodes"] * len(TASK_GROUPS[best["task"]])
+    cut = running[len(values) * 2 // 3 - 1] if len(values) >= 3 else None
+    late_rise = None if top is None else top - (0.0 if cut is None else cut)
+    noise = None if top is None else float(np.sqrt(top * (1 - top) / episodes))
     return {
         "designs": len(values),
         "complete": sum(v is not None for v in values),
         "values": values,
         "running_best": running,
         "last_rise": last_rise if top is not None else None,
-        "flattened": top is not None and last_rise <= len(values) * 2 / 3,
+        "flattened": flattened,
+        "late_rise": late_rise,
+        "episodes": episodes,
+        "noise": noise,
+        "flat_in_noise": flattened
+        or (cut is not None and late_rise is not None and noise is not None and late_rise < noise),
         "score": best.get("score", "success"),
         "objective": best["objective"],
         "task": best["task"],
@@ -424,11 +441,21 @@ def history_line(label: str, history: dict[str, Any]) -> str:
     """A sentence on a search's history (:func:`search_history`) for a result page."""
     if history["last_rise"] is None:
         return f"- {label}: no complete design."
-    verdict = (
-        "flattened (no rise over its last third)"
-        if history["flattened"]
-        else "still rising in its last third: not converged"
-    )
+    if history["flattened"]:
+        verdict = "flattened (no rise over its last third)"
+    else:
+        rise, noise = history.get("late_rise"), history.get("noise")
+        verdict = "still rising in its last third"
+        if rise is not None and noise is not None:
+            size = f"by {rise:.3f}, {{}} one design's standard error (<= {noise:.3f} on its "
+            size += f"{history['episodes']} episodes)"
+            verdict += (
+                f" {size.format('below')}: flat within the noise"
+                if history["flat_in_noise"]
+                else f" {size.format('at least')}: not converged"
+            )
+        else:
+            verdict += ": not converged"
     pruned = history["designs"] - history["complete"]
     stopped = f" ({pruned} stopped early by the pruner)" if pruned else ""
     return (
@@ -813,7 +840,8 @@ def episodes_label(scale: Scale) -> str:
 
 def history_figure(name: str, scale: Scale, histories: dict[str, dict[str, Any]]) -> Path:
     """Saves ``<name>_searches.png``: each search's value per design (dots) and its running best
-    (a step line) against the designs evaluated (:func:`search_history`)."""
+    (a step line) against the designs evaluated, and over the last third a dotted line one design's
+    standard error below the final best (:func:`search_history`'s ``noise``)."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(6.5, 3.6))
@@ -823,12 +851,21 @@ def history_figure(name: str, scale: Scale, histories: dict[str, dict[str, Any]]
         values = np.array([np.nan if v is None else v for v in h["values"]], dtype=float)
         best = np.array([np.nan if v is None else v for v in h["running_best"]], dtype=float)
         ax.plot(x, values, "o", color=f"C{i}", alpha=0.35, ms=3)
-        state = "flattened" if h["flattened"] else "still rising"
+        state = (
+            "flattened"
+            if h["flattened"]
+            else "flat within the noise"
+            if h.get("flat_in_noise")
+            else "still rising"
+        )
         ax.step(x, best, where="post", color=f"C{i}", label=f"{label} ({state})")
-    ax.set_xlabel("designs evaluated (pruned ones: no dot)")
-    ax.set_ylabel("search value (dots) and running best")
+        if h.get("noise") is not None and h["designs"] >= 3:
+            top, start = h["running_best"][-1], h["designs"] * 2 // 3
+            ax.hlines(top - h["noise"], start, h["designs"], colors=f"C{i}", linestyles=":")
+    ax.set_xlabel("designs evaluated (pruned ones: no dot); dotted: best − one standard error")
+    ax.set_ylabel("value (dots), running best (line)")
     ax.set_title(f"searches, scale {scale.name!r}")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="center left")  # the dotted lines lie at the lower right
     return save_figure(f"{name}_searches", scale, fig)
 
 

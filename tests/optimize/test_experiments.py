@@ -61,20 +61,24 @@ def test_pooled_rates_count_every_seeds_episodes():
 
 
 @pytest.mark.parametrize(
-    ("values", "last_rise", "flattened"),
+    ("values", "last_rise", "flattened", "late_rise", "in_noise"),
     [
-        ([0.1, 0.5, 0.3, 0.5, 0.2, 0.4], 2, True),
-        ([0.1, 0.2, 0.3], 3, False),
-        ([0.4], 1, False),
-        ([None, 0.2, None, None, None, 0.6, None], 6, False),  # None: stopped by the pruner
-        ([None, 0.6, None, None, None, None], 2, True),
+        ([0.1, 0.5, 0.3, 0.5, 0.2, 0.4], 2, True, 0.0, True),
+        ([0.1, 0.2, 0.3], 3, False, 0.1, False),  # noise at 0.3 on 24 episodes: 0.094
+        ([0.1, 0.3, 0.35], 3, False, 0.05, True),  # at 0.35: 0.097
+        ([0.5, 0.5, 0.5, 0.5, 0.5, 0.51], 6, False, 0.01, True),  # creeping up: within noise
+        ([0.4], 1, False, 0.4, False),  # one design: nothing to compare
+        ([None, 0.2, None, None, None, 0.6, None], 6, False, 0.4, False),  # None: pruned
+        ([None, 0.6, None, None, None, None], 2, True, 0.0, True),
     ],
 )
 def test_search_history_says_whether_the_running_best_flattened(
-    tmp_path, values, last_rise, flattened
+    tmp_path, values, last_rise, flattened, late_rise, in_noise
 ):
     """A search's complete trials in order, their running best, and "flattened" only where it did
-    not rise over the last third of the designs (a one-design search has not flattened)."""
+    not rise over the last third of the designs (a one-design search has not flattened); its rise
+    over the last third against one design's standard error at the best's level (here 24
+    episodes), and "flat within the noise" only where that rise is below it."""
     import optuna
 
     from optimize.search import study_storage
@@ -101,6 +105,7 @@ def test_search_history_says_whether_the_running_best_flattened(
         )
     )
     best = {"study": "magic", "objective": "onboard", "task": "reach", "score": "timed"}
+    best["config"] = {"episodes": 24}
     (tmp_path / "best.json").write_text(json.dumps(best))
     history = X.search_history(tmp_path)
     assert history["values"] == values and history["designs"] == len(values)
@@ -108,8 +113,15 @@ def test_search_history_says_whether_the_running_best_flattened(
     assert history["running_best"][-1] == max(v for v in values if v is not None)
     assert (history["last_rise"], history["flattened"]) == (last_rise, flattened)
     assert history["score"] == "timed"
+    top = history["running_best"][-1]
+    assert history["episodes"] == 24
+    assert history["noise"] == pytest.approx(math.sqrt(top * (1 - top) / 24))
+    assert history["late_rise"] == pytest.approx(late_rise)
+    assert history["flat_in_noise"] == in_noise
     line = X.history_line("the search", history)
     assert ("flattened" in line) == flattened and f"last rise at design {last_rise}" in line
+    assert ("flat within the noise" in line) == (in_noise and not flattened), line
+    assert ("not converged" in line) == (not in_noise), line
 
 
 def test_top_designs_list_each_searchs_designs_with_their_lengths():
