@@ -32,7 +32,7 @@ def main() -> None:
 
     base = X.base_run(scale)
     policies = X.seed_policies(scale, scale.base)
-    budget, episodes = scale.own_budget(scale.base.search.budget), scale.base.search.episodes
+    budget, episodes = scale.timed_search_budget, scale.base.search.episodes
     folders = {
         "π_R-optimised": ("search_timed", "onboard"),
         "π_P-optimised": ("search_privileged_timed", "privileged"),

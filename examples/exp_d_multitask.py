@@ -44,7 +44,7 @@ def main() -> None:
             cfg.out / f"search_{group}",
             group,
             "onboard",
-            scale.own_budget(scale.multitask_budget),
+            scale.multitask_search_budget,
             scale.multitask_search_episodes,
             top_k=3,
             pruner="none",  # a few episodes a task already
@@ -69,6 +69,8 @@ def main() -> None:
         manipulation[name] = X.pool([rates[t] for t in TASKS[1:]])
         row["manipulation mean"] = manipulation[name]["success"]
         row["manipulation 95 % CI"] = manipulation[name]["ci95"]
+        per_seed = zip(*(rates[t]["per_seed"] for t in TASKS[1:]), strict=True)
+        row["manipulation per seed"] = [sum(s) / len(s) for s in per_seed]  # equal episodes
         for task in TASKS:  # the same network's privileged branch: what the kinematics allow
             row[f"{task} π_P"] = X.pooled_success(
                 scale, policies, design, task=task, mode="privileged"

@@ -65,8 +65,10 @@ class Scale:
     # experiment D: one policy on all four tasks, searched on reach and on the manipulation tasks
     multitask_episodes: int  # per task
     multitask_steps: int
-    multitask_budget: int
+    multitask_budget: int  # designs of each of D's two searches
     multitask_search_episodes: int
+    # designs of each of C's two timed searches; None: the base run's search budget
+    timed_budget: int | None = None
     # episodes per design of the reach searches, where they differ from the preset's (which has one
     # number for all its tasks); None: the preset's
     reach_search_episodes: int | None = None
@@ -85,9 +87,9 @@ class Scale:
     # it was chosen on
     eval_seed: int = FRESH_SEED
     # designs of each search an experiment runs beyond the base run's (C's two timed searches,
-    # D's reach and manipulation searches); None: the scale's (own_budget). A larger budget
-    # resumes a finished search where it stopped; the base run's search (A's and B's design)
-    # keeps the scale's budget
+    # D's reach and manipulation searches) in place of the scale's (timed_search_budget,
+    # multitask_search_budget); None: the scale's. A larger budget resumes a finished search where
+    # it stopped; the base run's search (A's and B's design) keeps the scale's budget
     search_budget: int | None = None
 
     def __post_init__(self) -> None:
@@ -102,16 +104,26 @@ class Scale:
                 f"Scale: eval_seed must be >= {HELD_OUT_SEED} (the held-out episodes; below it "
                 f"lie the demonstrations' seeds), got {self.eval_seed}"
             )
-        if self.search_budget is not None and self.search_budget < 1:
-            raise OptimizeError(
-                f"Scale: search_budget must be >= 1 design (or None: the scale's), "
-                f"got {self.search_budget}"
-            )
+        for name in ("search_budget", "timed_budget"):
+            budget = getattr(self, name)
+            if budget is not None and budget < 1:
+                raise OptimizeError(
+                    f"Scale: {name} must be >= 1 design (or None: the scale's), got {budget}"
+                )
 
-    def own_budget(self, default: int) -> int:
-        """Designs of each search an experiment runs itself: :attr:`search_budget` where given,
-        else the scale's ``default`` (C: the base search's budget, D: ``multitask_budget``)."""
-        return default if self.search_budget is None else self.search_budget
+    @property
+    def timed_search_budget(self) -> int:
+        """Designs of each of C's two timed searches: :attr:`search_budget` where given, else
+        :attr:`timed_budget`, else the base run's search budget."""
+        if self.search_budget is not None:
+            return self.search_budget
+        return self.base.search.budget if self.timed_budget is None else self.timed_budget
+
+    @property
+    def multitask_search_budget(self) -> int:
+        """Designs of each of D's two searches: :attr:`search_budget` where given, else
+        :attr:`multitask_budget`."""
+        return self.multitask_budget if self.search_budget is None else self.search_budget
 
     @property
     def preset(self) -> RunConfig:
@@ -208,11 +220,14 @@ SCALES: dict[ScaleName, Scale] = {
         extra_designs=2,
         multitask_episodes=300,
         multitask_steps=6000,
-        multitask_budget=40,  # 12 until 2026-12-20: far from converged (issue 13)
+        # 12 until 2026-12-20, 40 until 2026-12-21: the manipulation search still rose late
+        multitask_budget=120,
         multitask_search_episodes=8,
         # 60 designs (the preset's 20 until 2026-12-20, issue 13), each on 6 episodes first and
-        # on all 24 only if it is in the best quarter then (optimize.pruning)
+        # on all 24 only if it is in the best quarter then (optimize.pruning); C's two searches
+        # 120 (60 until 2026-12-21: the π_R search still rose at design 59)
         search={"budget": 60, "pruner": "halving", "min_resource": 6, "reduction_factor": 4},
+        timed_budget=120,
     ),
     # Twice small (experiment D: 1000 demonstrations a task), for ~2 h per experiment here;
     # sized from small's times, not yet run.
@@ -224,9 +239,10 @@ SCALES: dict[ScaleName, Scale] = {
         extra_designs=4,
         multitask_episodes=1000,
         multitask_steps=12_000,
-        multitask_budget=80,
+        multitask_budget=240,  # twice small's, as C's (80 until 2026-12-21)
         multitask_search_episodes=16,
         search={"budget": 120, "pruner": "halving", "min_resource": 8, "reduction_factor": 4},
+        timed_budget=240,
     ),
     # The paper: 500k trajectories, 150² images, 1000 designs, 50 at once, 500 / 200 episodes.
     "paper": Scale(

@@ -181,6 +181,7 @@ def test_scales_grow_from_tiny_to_the_paper():
             scale.multitask_steps,
             scale.multitask_budget,
             scale.multitask_search_episodes,
+            scale.timed_search_budget,
         ]
 
     for lower, upper in itertools.pairwise(order):
@@ -280,18 +281,21 @@ def test_the_final_evaluations_episodes_are_an_option():
 
 
 def test_the_experiments_own_search_budget_is_an_option():
-    """``--search-budget`` sets the designs of the searches an experiment runs itself (C's, D's),
-    for either kind of budget; without it each keeps the scale's, and zero designs is refused."""
+    """``--search-budget`` sets the designs of the searches an experiment runs itself (C's, D's)
+    in place of either scale budget; without it each keeps the scale's, and zero designs is
+    refused with the value named."""
     small = X.parse_args(None, ["--scale", "small"])
-    assert small.search_budget is None
-    assert small.own_budget(small.base.search.budget) == 60
-    assert small.own_budget(small.multitask_budget) == 40
-    longer = X.parse_args(None, ["--scale", "small", "--search-budget", "120"])
-    assert longer.own_budget(small.base.search.budget) == 120
-    assert longer.own_budget(small.multitask_budget) == 120
+    assert small.search_budget is None and small.base.search.budget == 60
+    assert (small.timed_search_budget, small.multitask_search_budget) == (120, 120)
+    paper = X.parse_args(None, ["--scale", "paper"])
+    assert paper.timed_search_budget == paper.base.search.budget  # no timed_budget: the base's
+    longer = X.parse_args(None, ["--scale", "small", "--search-budget", "200"])
+    assert (longer.timed_search_budget, longer.multitask_search_budget) == (200, 200)
     assert longer.base.search.budget == 60  # the base run's search is A's and B's: unchanged
     with pytest.raises(X.OptimizeError, match=r"search_budget must be >= 1 design.*got 0"):
         dataclasses.replace(small, search_budget=0)
+    with pytest.raises(X.OptimizeError, match=r"timed_budget must be >= 1 design.*got -3"):
+        dataclasses.replace(small, timed_budget=-3)
 
 
 @pytest.mark.slow
