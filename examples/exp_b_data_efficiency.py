@@ -58,6 +58,10 @@ def main() -> None:
     gain = float(np.mean(np.subtract(best, human)))
     needed = X.data_for(sizes, best, human[-1])
     ratio = sizes[-1] / needed if needed else None
+    # where the human design's own curve first reaches its last rate: it may stop rising before
+    # the largest size, and the ratio against that size is the conservative one
+    plateau = X.data_for(sizes, human, human[-1])
+    ratio_at_plateau = plateau / needed if needed and plateau else None
     apart = [
         n
         for n, h, b in zip(sizes, curves["human"], curves["best"], strict=True)
@@ -67,6 +71,10 @@ def main() -> None:
         f"Pooled over {scale.train_seeds} training seed(s) per point, {scale.eval_episodes} "
         f"held-out episodes each. Mean gain of the best design at equal data: {gain:+.3f}; "
         f"data sizes where the two intervals separate: {apart or 'none'}.",
+        f"The human design's {sizes[-1]}-demonstration success ({human[-1]:.3f}), first reached "
+        f"at {plateau or float('nan'):.0f} demonstrations on its own curve, is reached by the best "
+        f"design at {needed or float('nan'):.0f}: {ratio or float('nan'):.1f}× less data than "
+        f"{sizes[-1]}, {ratio_at_plateau or float('nan'):.1f}× less than the human's first.",
     ]
     X.write_result(
         NAME,
@@ -79,6 +87,8 @@ def main() -> None:
         mean_gain_at_equal_data=gain,
         best_design_data_for_human_max=needed,
         data_ratio=ratio,
+        human_data_for_human_max=plateau,
+        data_ratio_at_plateau=ratio_at_plateau,
         morph={k: d.to_dict() for k, d in designs.items()},
     )
     print(f"mean gain at equal data: {gain:+.3f}; data ratio for the human's best success: {ratio}")
