@@ -122,6 +122,7 @@ def main() -> None:
         X.grouped_bars(ax, list(TASKS), {r["design"]: [r[t + suffix] for t in TASKS] for r in rows})
         ax.set_ylabel(f"success ({X.episodes_label(scale)})")
         ax.set_ylim(0, 1.05)
+        ax.get_legend().remove()  # the link panel's legend names the same colours
         ax.set_title(f"{label} success per task")
     fig.suptitle(f"D. reach-only vs manipulation-optimised design, scale {scale.name!r}")
     X.save_figure(NAME, scale, fig)
