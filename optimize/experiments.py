@@ -459,19 +459,13 @@ def history_line(label: str, history: dict[str, Any]) -> str:
         return f"- {label}: no complete design."
     if history["flattened"]:
         verdict = "flattened (no rise over its last third)"
-    else:
-        rise, noise = history.get("late_rise"), history.get("noise")
-        verdict = "still rising in its last third"
-        if rise is not None and noise is not None:
-            size = f"by {rise:.3f}, {{}} one design's standard error (<= {noise:.3f} on its "
-            size += f"{history['episodes']} episodes)"
-            verdict += (
-                f" {size.format('below')}: flat within the noise"
-                if history["flat_in_noise"]
-                else f" {size.format('at least')}: not converged"
-            )
-        else:
-            verdict += ": not converged"
+    else:  # a complete design: its late rise and noise are numbers
+        below = "below" if history["flat_in_noise"] else "at least"
+        verdict = (
+            f"still rising in its last third by {history['late_rise']:.3f}, {below} one design's "
+            f"standard error (<= {history['noise']:.3f} on its {history['episodes']} episodes): "
+            + ("flat within the noise" if history["flat_in_noise"] else "not converged")
+        )
     pruned = history["designs"] - history["complete"]
     stopped = f" ({pruned} stopped early by the pruner)" if pruned else ""
     return (
@@ -871,11 +865,11 @@ def history_figure(name: str, scale: Scale, histories: dict[str, dict[str, Any]]
             "flattened"
             if h["flattened"]
             else "flat within the noise"
-            if h.get("flat_in_noise")
+            if h["flat_in_noise"]
             else "still rising"
         )
         ax.step(x, best, where="post", color=f"C{i}", label=f"{label} ({state})")
-        if h.get("noise") is not None and h["designs"] >= 3:
+        if h["noise"] is not None and h["designs"] >= 3:
             top, start = h["running_best"][-1], h["designs"] * 2 // 3
             ax.hlines(top - h["noise"], start, h["designs"], colors=f"C{i}", linestyles=":")
     ax.set_xlabel("designs evaluated (pruned ones: no dot); dotted: best − one standard error")
