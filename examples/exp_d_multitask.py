@@ -28,7 +28,7 @@ NAME = "d_multitask"
 def main() -> None:
     scale = X.parse_args(__doc__)
 
-    from optimize.run import run
+    from optimize.app.pipeline import run
 
     cfg = scale.base.updated(
         out=scale.root / "multitask",

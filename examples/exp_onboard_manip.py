@@ -58,10 +58,10 @@ from matplotlib.figure import Figure
 
 from morphgym import TASKS, Morphology
 from optimize import experiments as X
-from optimize.dagger import DaggerConfig, dagger, dagger_cost
+from optimize.app.config import CollectSettings, RunConfig
+from optimize.app.dagger import DaggerConfig, dagger, dagger_cost
+from optimize.app.pipeline import StageTimer, collect_stage, perturb_stage_name, perturbed_tasks
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, wilson_interval
-from optimize.run import StageTimer, collect_stage, perturb_stage_name, perturbed_tasks
-from optimize.run_config import CollectSettings, RunConfig
 from prism import (
     AugmentConfig,
     ModelConfig,
@@ -265,7 +265,7 @@ ARMS: dict[str, dict[str, Any]] = {
 #: Arms that continue another arm's run (``start``, trained first when missing) on its data for
 #: the scale's ``steps`` more (a third of the ``-3x`` arms'): one DAgger round on pick, place and
 #: close (π_R drives, β = 0.3 expert steps, every visited state labelled by the expert, the
-#: scale's ``dagger_episodes`` rollouts a task; optimize.dagger), and its control, the same
+#: scale's ``dagger_episodes`` rollouts a task; optimize.app.dagger), and its control, the same
 #: fine-tuning on the expert data alone, so that what DAgger adds is not the extra steps.
 DERIVED: dict[str, dict[str, Any]] = {
     # labelled by the expert's plan as it runs when collecting: timeouts move it on, so a hand

@@ -42,7 +42,7 @@ from morphgym import Morphology, side_by_side
 from morphgym.collect import CollectConfig, collect
 from morphgym.dataset import read_shard_attrs, shard_paths
 from morphgym.perturb import PerturbConfig, perturb
-from optimize.dagger import DaggerConfig, dagger, dagger_cost
+from optimize.app.dagger import DaggerConfig, dagger, dagger_cost
 from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, wilson_interval
 from optimize.experiments import (
     cached_evaluation,

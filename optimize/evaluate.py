@@ -19,8 +19,8 @@ import tyro
 import morphgym
 from morphgym.constants import MAX_EPISODE_STEPS
 from morphgym.morphology import MorphLike, Morphology
+from optimize.app.flags import flag
 from optimize.errors import OptimizeError
-from optimize.flags import flag
 
 Mode = Literal["onboard", "privileged", "expert"]
 Backend = Literal["process", "ray"]

@@ -31,9 +31,9 @@ import tyro
 from tqdm import tqdm
 
 from morphgym import DELTA_RANGES, LINKS, TASKS, Morphology
+from optimize.app.flags import split_fields
 from optimize.errors import SearchError
 from optimize.evaluate import HELD_OUT_SEED, SCORES, EvalConfig, EvalResult, Score, evaluate
-from optimize.flags import split_fields
 from optimize.pruning import (
     Evaluator,
     Progress,

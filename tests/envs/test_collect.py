@@ -136,7 +136,7 @@ def test_killed_collection_resumes_to_exactly_n(tmp_path):
     args = [
         sys.executable,
         "-m",
-        "optimize.cli",
+        "optimize.app.cli",
         "collect",
         "--task",
         "reach",

@@ -2,7 +2,7 @@
 
 import pytest
 
-from optimize.run import main as run_main
+from optimize.app.pipeline import main as run_main
 from optimize.search import main as optimize_main
 
 
@@ -54,9 +54,9 @@ def test_run_prints_a_stage_error_as_one_line(tmp_path, capsys):
 def test_run_prints_a_config_error_as_one_line(tmp_path, capsys):
     """A bad --config is a RunError (an OptimizeError) that magic run prints as one line with
     status 2; a bad field is tyro's parse error, also status 2; the library raises, never exits."""
+    from optimize.app.config import CollectSettings
+    from optimize.app.pipeline import RunError
     from optimize.errors import OptimizeError
-    from optimize.run import RunError
-    from optimize.run_config import CollectSettings
 
     assert run_main(["--config", str(tmp_path / "nope.json")]) == 2
     err = capsys.readouterr().err.strip()

@@ -6,7 +6,7 @@ import pytest
 
 from morphgym import ENV_IDS
 from morphgym.collect import CollectConfig, collect
-from optimize.dagger import DaggerConfig, DaggerError, dagger, dagger_cost, rollout_folders
+from optimize.app.dagger import DaggerConfig, DaggerError, dagger, dagger_cost, rollout_folders
 from optimize.evaluate import evaluate
 from prism import PRISMConfig, PrismDataset, Trainer, load_policy
 

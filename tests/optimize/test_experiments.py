@@ -206,7 +206,7 @@ BASE_NUMBERS = {
 def test_base_run_is_the_preset_on_reach(name):
     """A scale's base run is magic run's preset of its name on reach, searched on reach, with the
     numbers the scale had of its own before."""
-    from optimize.run_config import PRESETS
+    from optimize.app.presets import PRESETS
 
     base = X.SCALES[name].base
     collect, train, search = base.collect, base.train, base.search

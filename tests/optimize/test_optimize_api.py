@@ -1,4 +1,4 @@
-"""The public names of optimize: loaded on first use, functions ahead of their submodules."""
+"""The public names of optimize and optimize.app: loaded on first use; submodules are modules."""
 
 import subprocess
 import sys
@@ -7,10 +7,15 @@ import optimize
 
 
 def test_every_public_name_resolves():
-    """Each name in optimize.__all__ is an attribute of the package; the entry points are there."""
-    entry_points = {"evaluate", "search", "write_report", "dagger", "run", "wilson_interval"}
-    assert entry_points <= set(optimize.__all__)
-    assert [name for name in optimize.__all__ if not hasattr(optimize, name)] == []
+    """Each name in optimize.__all__ and optimize.app.__all__ is an attribute of its package."""
+    import optimize.app
+
+    assert {"EvalConfig", "SearchConfig", "write_report", "wilson_interval"} <= set(
+        optimize.__all__
+    )
+    assert {"RunConfig", "PRESETS", "run"} <= set(optimize.app.__all__)
+    assert [n for n in optimize.__all__ if not hasattr(optimize, n)] == []
+    assert [n for n in optimize.app.__all__ if not hasattr(optimize.app, n)] == []
 
 
 def test_import_loads_no_heavy_module():
@@ -23,20 +28,22 @@ def test_import_loads_no_heavy_module():
     assert out.stdout.strip() == "[]", out.stdout
 
 
-def test_functions_are_not_hidden_by_their_submodules():
-    """After ``import optimize.search`` (and so optimize.evaluate), the names are still functions."""
+def test_submodules_are_modules():
+    """``import optimize.search as m`` gives the module, before and after the package's names load."""
     code = (
-        "import optimize.search, optimize.run, optimize.dagger; import optimize; "
-        "print([callable(getattr(optimize, n)) for n in ('evaluate', 'search', 'run', 'dagger')])"
+        "import types, optimize; optimize.SearchConfig; import optimize.search as m; "
+        "import optimize.evaluate as e; "
+        "print(isinstance(m, types.ModuleType), isinstance(optimize.evaluate, types.ModuleType), "
+        "callable(m.search), callable(e.evaluate))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[True, True, True, True]", out.stdout
+    assert out.stdout.strip() == "True True True True", out.stdout
 
 
-def test_evaluate_at_package_level():
-    """optimize.evaluate scores the expert on the human design: it solves every reach episode."""
-    result = optimize.evaluate(
-        None, None, "reach", 2, optimize.HELD_OUT_SEED, mode="expert", image_size=24
-    )
+def test_evaluate_scores_the_expert():
+    """optimize.evaluate.evaluate scores the expert on the human design: it solves every reach episode."""
+    from optimize.evaluate import evaluate
+
+    result = evaluate(None, None, "reach", 2, optimize.HELD_OUT_SEED, mode="expert", image_size=24)
     assert result.seeds == (optimize.HELD_OUT_SEED, optimize.HELD_OUT_SEED + 1)
     assert isinstance(result, optimize.EvalResult) and result.success_rate == 1.0

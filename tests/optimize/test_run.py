@@ -12,8 +12,8 @@ import pytest
 import tyro
 
 from morphgym import LINKS
-from optimize.run import PRESETS, RunConfig, RunError, _split_config, run
-from optimize.run_config import CollectSettings, SearchSettings, TrainSettings
+from optimize.app.config import CollectSettings, SearchSettings, TrainSettings
+from optimize.app.pipeline import PRESETS, RunConfig, RunError, _split_config, run
 from optimize.search import study_storage
 
 TINY = RunConfig(
@@ -244,8 +244,8 @@ def test_flat_flags_are_aliases_of_the_nested_ones(flat, nested, value):
 
 def test_every_flat_name_has_its_alias():
     """The flat names a JSON file may use are exactly the aliases the flag test covers."""
-    from optimize.flags import flat_names
-    from optimize.run_config import _STAGES
+    from optimize.app.config import _STAGES
+    from optimize.app.flags import flat_names
 
     assert sorted(flat_names(_STAGES)) == sorted(
         f[2:].replace("-", "_") for f, _, _ in FLAT_AND_NESTED
@@ -255,7 +255,7 @@ def test_every_flat_name_has_its_alias():
 def test_run_sets_the_search_evaluator_and_pruner(tmp_path):
     """``magic run --search.eval.workers 3 --search.pruner halving``: the search stage's
     SearchConfig gets them, its image side stays the collection's; a config file may nest them."""
-    from optimize.run import search_config
+    from optimize.app.pipeline import search_config
 
     args = ["--search.eval.workers", "3", "--search.eval.precision", "bfloat16"]
     args += [
@@ -288,7 +288,7 @@ def test_run_sets_the_search_evaluator_and_pruner(tmp_path):
 
 def test_finished_pruned_search_is_skipped(tmp_path, capsys):
     """A search whose designs all ended, complete or pruned, is not searched again by a rerun."""
-    from optimize.run import StageTimer, search_stage
+    from optimize.app.pipeline import StageTimer, search_stage
 
     cfg = TINY.updated(out=tmp_path, search={"pruner": "halving", "budget": 3})
     (tmp_path / "search").mkdir()

@@ -114,7 +114,7 @@ def test_killed_study_resumes(tmp_path):
     args = [
         sys.executable,
         "-m",
-        "optimize.cli",
+        "optimize.app.cli",
         "optimize",
         "--objective",
         "expert",

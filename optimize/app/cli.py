@@ -11,7 +11,7 @@ import sys
 
 #: subcommand -> (module, function, one-line help)
 COMMANDS: dict[str, tuple[str, str, str]] = {
-    "run": ("optimize.run", "main", "the whole pipeline: collect, train, search, report"),
+    "run": ("optimize.app.pipeline", "main", "the whole pipeline: collect, train, search, report"),
     "demo": ("morphgym.demo", "main", "render designs from both cameras and step every env"),
     "collect": ("morphgym.collect", "main", "collect expert demonstrations across designs"),
     "perturb": (
@@ -20,7 +20,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "expert-labelled states near each reach demonstration (DART without rollouts)",
     ),
     "train": ("prism.cli", "train_main", "train a PRISM policy on a collected dataset"),
-    "dagger": ("optimize.dagger", "main", "DAgger rounds: roll out a policy, relabel, retrain"),
+    "dagger": ("optimize.app.dagger", "main", "DAgger rounds: roll out a policy, relabel, retrain"),
     "optimize": ("optimize.search", "main", "search link lengths with the policy as surrogate"),
     "inspect": (
         "morphgym.inspection",

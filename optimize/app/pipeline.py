@@ -25,8 +25,9 @@ from typing import TYPE_CHECKING, Any, Literal
 import tyro
 
 from morphgym import MorphgymError
+from optimize.app.config import RunConfig, RunError
+from optimize.app.presets import PRESETS
 from optimize.errors import OptimizeError
-from optimize.run_config import PRESETS, RunConfig, RunError
 
 if TYPE_CHECKING:  # the stages import it when they run: --help stays fast
     from optimize.search import SearchConfig
