@@ -4,8 +4,8 @@ Built with MuJoCo's ``MjSpec``; :func:`build_mjcf` returns the XML string, which
 ``mujoco.MjModel.from_xml_string`` compiles on its own, and :func:`build_model` compiles it (cached per
 design and task, since a design switch must be fast).
 
-The geometry contract (DESIGN.md): with all joints at zero, link k's length is the distance between the
-world positions of body k's origin and body k+1's origin; the gripper's runs from body ``gripper`` to site
+The geometry contract (docs/contracts.md): with all joints at zero, link k's length is the distance between
+the world positions of body k's origin and body k+1's origin; the gripper's runs from body ``gripper`` to site
 ``ee``. Each child body sits at ``length * direction`` in its parent, so delta k changes length k only.
 """
 

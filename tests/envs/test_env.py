@@ -1,4 +1,4 @@
-"""The four envs against the environment contract of DESIGN.md."""
+"""The four envs against the environment contract of docs/contracts.md."""
 
 import os
 

@@ -1,4 +1,4 @@
-"""The layering of DESIGN.md: morphgym never imports torch."""
+"""The layering of docs/contracts.md: morphgym never imports torch."""
 
 import subprocess
 import sys

@@ -1,4 +1,4 @@
-"""The morphology contract of DESIGN.md."""
+"""The morphology contract of docs/contracts.md."""
 
 import math
 import re
