@@ -155,7 +155,7 @@ ARMS: dict[str, dict[str, Any]] = {
         "model": {"coord_channels": True},
     },
     # the default arm with the task in the convolutions (FiLM): against the task interference of
-    # one small CNN serving four tasks (docs/results.md, "More demonstrations ... session 12")
+    # one small CNN serving four tasks (docs/notebook/onboard-manipulation.md, "More demonstrations")
     "perturb-all-target-3x-film": {
         "rotation_action": "target",
         "perturb_frames": 32,
@@ -185,7 +185,7 @@ ARMS: dict[str, dict[str, Any]] = {
     },
     # the default arm with proprioception: encoder R also reads the arm's joint angles (privileged
     # in the paper; a real robot's encoders measure them), so the camera must find the task, not
-    # the hand. Beyond the paper; π_R collapsed on seed 0 (docs/results.md, session 13)
+    # the hand. Beyond the paper; π_R collapsed on seed 0 (docs/notebook/onboard-manipulation.md)
     "perturb-all-target-3x-joints": {
         "rotation_action": "target",
         "perturb_frames": 32,
@@ -323,7 +323,7 @@ class Args:
         float | None,
         tyro.conf.arg(
             help="place expert's release distance [m] of the run's place data (default the "
-            "expert's 0.012; 0.03 made the session-10 rows: use another --runs)"
+            "expert's 0.012; 0.03 made the 3 cm rows of 2026-12-17: use another --runs)"
         ),
     ] = None
     ensemble: Annotated[
