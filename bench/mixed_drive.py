@@ -2,7 +2,8 @@
 
 Rolls out a PRISM policy's onboard branch on held-out reach episodes three ways: π_R alone, π_R's
 translation with the scripted expert's rotation, and the expert's translation with π_R's rotation
-(the finger command is π_R's in all three). docs/results.md ("What makes π_R see") quotes it.
+(the finger command is π_R's in all three). docs/notebook/onboard-reach.md ("What makes π_R see")
+quotes it.
 
     python bench/mixed_drive.py --policy runs/onboard_reach/quick/perturb-32-long-s0 --episodes 32
 

@@ -3,7 +3,8 @@
 Closed-loop success is the measure (examples/exp_onboard_reach.py); this says *what* encoder R gets
 wrong on frames of the expert's own path: the xyz error and the cosine of π_R's and π_P's action
 with the expert's on the moving frames, and, for a run with a state head, its standardised error
-per privileged entry on held-out and on training frames (docs/results.md, "What makes π_R see").
+per privileged entry on held-out and on training frames (docs/notebook/onboard-reach.md, "What makes
+π_R see").
 
     magic collect --task reach --episodes 100 --morph random --workers 2 --image-size 64 \\
         --seed 1000000 --out runs/data/reach_val

@@ -1,10 +1,10 @@
 """How well can an image encoder read the hand's pose from one onboard frame, on new episodes?
 
-The question under π_R's reach failure (docs/results.md, "What makes π_R see"): the onboard policy
-must know where its hand is, to ~1 cm and a few degrees, from a 64² frame. This probe trains encoder
-R's CNN (``model.image_encoder``, the same layers as `prism.model`) plus an MLP that also reads the
-design, to regress the hand's pose (``privileged/ee``: position and quaternion) by MSE, for a fixed
-wall time, and reports on the training frames and on a held-out dataset:
+The question under π_R's reach failure (docs/notebook/onboard-reach.md, "What makes π_R see"): the
+onboard policy must know where its hand is, to ~1 cm and a few degrees, from a 64² frame. This probe
+trains encoder R's CNN (``model.image_encoder``, the same layers as `prism.model`) plus an MLP that
+also reads the design, to regress the hand's pose (``privileged/ee``: position and quaternion) by
+MSE, for a fixed wall time, and reports on the training frames and on a held-out dataset:
 
 - the position error per axis [mm] (median of |error| and RMSE) and the 90th percentile of the 3-D
   error;

@@ -16,8 +16,8 @@ PRE_INSERT = 0.12  # stand-off in front of the opening [m]
 #: fingers closed, before it lets go: ~940 such frames in 161 demonstrations, which a one-frame
 #: policy imitates (π_P never lets go). ``RELEASE_EARLY`` (3 cm; the cube lands inside all the same,
 #: 32/32 human, 22/32 random designs) fixes π_P's place but cost π_R on three training seeds
-#: (docs/results.md, "Perturbed frames on the manipulation tasks"), so it is an option
-#: (``magic collect --insert-tol 0.03``), not the default.
+#: (docs/notebook/onboard-manipulation.md, "Perturbed frames on the manipulation tasks"), so it is
+#: an option (``magic collect --insert-tol 0.03``), not the default.
 INSERT_TOL = 0.012
 RELEASE_EARLY = 0.03
 

@@ -26,8 +26,8 @@ class PlaceTask(Task):
 
     The hold (since 2026-12-17; before, the first released step ended the episode) makes "released"
     mean the hand has let go and the cube stays, and it gives the demonstrations more than one frame
-    of the open-fingers label: with one, BC never opened the hand (docs/results.md, "π_R on the
-    manipulation tasks")."""
+    of the open-fingers label: with one, BC never opened the hand
+    (docs/notebook/onboard-manipulation.md, "π_R on the manipulation tasks")."""
 
     name = "place"
     index = 2
