@@ -2,14 +2,14 @@
 
 A demonstration shows the expert's action only on the states the expert itself visits: the hand on
 its straight path, then 20 steps still at the goal. A policy that is a few centimetres off sees
-states no demonstration holds, and a one-frame onboard policy has no way back (docs/results.md,
-"What makes π_R see"). This pass adds, for each demonstration, ``frames`` states near it: a
-recorded state with each arm joint moved uniformly within ±s rad, s drawn per frame in
-[0.05, 1] × ``joints`` (collision-free, the hand above the table, as the reach reset draws its
-start), rendered from the onboard camera and labelled with the expert's action there, i.e. the
-correction back to the goal. Nothing is simulated forward, so a frame costs one render. It is
-DART's idea (Laskey et al. 2017) without the rollouts, and the diversity of hand poses it adds is
-what an image encoder needs to read the hand's pose on new episodes. Beyond the paper.
+states no demonstration holds, and a one-frame onboard policy has no way back
+(docs/notebook/onboard-reach.md, "What makes π_R see"). This pass adds, for each demonstration,
+``frames`` states near it: a recorded state with each arm joint moved uniformly within ±s rad, s
+drawn per frame in [0.05, 1] × ``joints`` (collision-free, the hand above the table, as the reach
+reset draws its start), rendered from the onboard camera and labelled with the expert's action
+there, i.e. the correction back to the goal. Nothing is simulated forward, so a frame costs one
+render. It is DART's idea (Laskey et al. 2017) without the rollouts, and the diversity of hand poses
+it adds is what an image encoder needs to read the hand's pose on new episodes. Beyond the paper.
 
 Each shard of the source dataset gives one shard of the same name in ``out`` (written atomically);
 a rerun skips the shards on disk. Its episodes have ``source = "expert-perturbed"`` (one episode of
@@ -29,8 +29,8 @@ phase's waypoint, as the expert judges it (within its tolerances), takes the pha
 expert itself would move on: pick's grasp, place's release, close's first push. A hand at the
 release point holding the cube is then told to open, as the demonstrations tell it there, not to
 go on inserting with closed fingers. (Labelling with the drawn step's own phase, as the first
-version did, gave conflicting labels near the phase boundaries; docs/results.md, "Perturbed frames
-on the manipulation tasks".)
+version did, gave conflicting labels near the phase boundaries;
+docs/notebook/onboard-manipulation.md, "Perturbed frames on the manipulation tasks".)
 """
 
 from __future__ import annotations
