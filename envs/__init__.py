@@ -5,8 +5,8 @@ What lives here: the design (``morphology``, ``constants``) and its MJCF (``mjcf
 ``writer``: the start written into the simulator, the arm placed by IK; ``scene``: state readers;
 ``controller``: mink IK; ``rendering``); the task table (``task_table``), registration, vector envs
 and wrappers; the scripted experts (``experts``); data (``collect``, ``dataset``, ``perturb``;
-``schema``: the privileged state's table and the dataset format) and the design inspection
-(``inspection``, ``demo``). It never imports torch.
+``schema``: the privileged state's table and the dataset format), the worker pool of every parallel
+stage (``workers``) and the design inspection (``inspection``, ``demo``). It never imports torch.
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from morphgym.registration import ENV_IDS, register_envs
 from morphgym.rendering import side_by_side
 from morphgym.task_table import TASK_TABLE, TaskSpec
 from morphgym.vector import make_vec
+from morphgym.workers import WorkerPool, WorkerPoolError
 from morphgym.wrappers import FlatDictObservation
 
 register_envs()
@@ -55,6 +56,8 @@ __all__ = [
     "Morphology",
     "MorphologyError",
     "TaskSpec",
+    "WorkerPool",
+    "WorkerPoolError",
     "build_mjcf",
     "build_model",
     "make_expert",

@@ -11,12 +11,10 @@ past N are dropped.
 from __future__ import annotations
 
 import collections
-import concurrent.futures as cf
 import dataclasses
 import json
-import multiprocessing as mp
 import time
-from collections.abc import Callable, Generator, Iterator
+from collections.abc import Generator, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal, cast
 
@@ -47,6 +45,7 @@ from morphgym.rendering import side_by_side
 from morphgym.schema import FORMAT_VERSION
 from morphgym.spatial import axis_angle_quat, quat_mul
 from morphgym.tasks.place import PlaceTask
+from morphgym.workers import WorkerPool
 
 if TYPE_CHECKING:
     from morphgym.env import MorphEnv
@@ -247,75 +246,15 @@ def run_unit(cfg_key: dict[str, Any], unit: int, out: str) -> dict[str, Any]:
     return stats
 
 
-# ---------------------------------------------------------------------------- backends
-def _pipelined(
-    units: Iterator[int],
-    workers: int,
-    submit: Callable[[int], Any],
-    wait: Callable[[list], tuple[list, list]],
-    result: Callable[[Any], dict[str, Any]],
-) -> Iterator[dict[str, Any]]:
-    """Keeps ``workers`` units in flight and yields each unit's statistics as it finishes."""
-    pending: list = []
-    while True:
-        while len(pending) < workers:
-            unit = next(units, None)
-            if unit is None:
-                break
-            pending.append(submit(unit))
-        if not pending:
-            return
-        done, pending = wait(pending)
-        for handle in done:
-            yield result(handle)
-
-
-def _process_results(
-    cfg: CollectConfig, units: Iterator[int]
-) -> Generator[dict[str, Any], None, None]:
-    key, out = cfg.dataset_key(), str(cfg.out)
-    if cfg.workers == 1:  # in this process: no pickling, and a kill leaves no orphan workers
-        for unit in units:
-            yield run_unit(key, unit, out)
-        return
-    # spawn: a forked child inherits the parent's GL state and can hang in the renderer.
-    with cf.ProcessPoolExecutor(cfg.workers, mp_context=mp.get_context("spawn")) as pool:
-
-        def wait(pending: list) -> tuple[list, list]:
-            done, rest = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
-            return list(done), list(rest)
-
-        try:
-            yield from _pipelined(
-                units,
-                cfg.workers,
-                lambda u: pool.submit(run_unit, key, u, out),
-                wait,
-                cf.Future.result,
-            )
-        finally:
-            pool.shutdown(cancel_futures=True)
-
-
-def _ray_results(cfg: CollectConfig, units: Iterator[int]) -> Generator[dict[str, Any], None, None]:
-    import ray
-
-    if not ray.is_initialized():
-        ray.init(address=cfg.ray_address, include_dashboard=False, log_to_driver=False)
-    remote = ray.remote(num_cpus=1)(run_unit)
-    key, out = cfg.dataset_key(), str(cfg.out.resolve())
-    started: list = []
-
-    def submit(unit: int) -> Any:
-        started.append(remote.remote(key, unit, out))
-        return started[-1]
-
-    try:
-        yield from _pipelined(
-            units, cfg.workers, submit, lambda p: ray.wait(p, num_returns=1), ray.get
-        )
-    finally:
-        ray.get(started)  # let units already started finish, so no shard lands after the summary
+# ---------------------------------------------------------------------------- workers
+def _results(cfg: CollectConfig, units: Iterator[int]) -> Generator[dict[str, Any], None, None]:
+    """Each unit's statistics as it finishes, ``cfg.workers`` units in flight (one worker: in this
+    process, where no pickling happens and a kill leaves no orphan worker). Closing it stops the
+    workers; units already running finish."""
+    backend = "ray" if cfg.backend == "ray" else None
+    key, out = cfg.dataset_key(), str(cfg.out.resolve())  # a Ray worker's cwd is not ours
+    with WorkerPool(cfg.workers, backend, ray_address=cfg.ray_address) as pool:
+        yield from pool.map(run_unit, ((key, unit, out) for unit in units))
 
 
 # ---------------------------------------------------------------------------- the driver
@@ -389,7 +328,7 @@ def collect(cfg: CollectConfig) -> dict[str, Any]:
     before = min(prefix_successes(), cfg.episodes)  # kept from an earlier run
     bar.update(before)
     t0, steps = time.perf_counter(), 0
-    results = (_ray_results if cfg.backend == "ray" else _process_results)(cfg, needed())
+    results = _results(cfg, needed())
     try:
         for stats in results:
             done[stats["unit"]] = stats

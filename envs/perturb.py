@@ -35,10 +35,8 @@ docs/notebook/onboard-manipulation.md, "Perturbed frames on the manipulation tas
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import dataclasses
 import json
-import multiprocessing as mp
 import time
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -51,6 +49,7 @@ from tqdm import tqdm
 from morphgym.dataset import SOURCES, Episode, read_shard_attrs, shard_paths, write_shard
 from morphgym.errors import EnvConfigError
 from morphgym.morphology import Morphology
+from morphgym.workers import WorkerPool
 
 SOURCE = SOURCES[3]  # "expert-perturbed"
 #: The expert waypoints (indices into its plan) during which a frame may be perturbed: the arm
@@ -290,20 +289,10 @@ def perturb(cfg: PerturbConfig) -> dict[str, Any]:
     meta.write_text(json.dumps({"config": cfg.key()}, indent=1))
     todo = [p for p in sources if not (cfg.out / p.name).exists()]
     bar = tqdm(total=len(sources), initial=len(sources) - len(todo), unit="shard", desc="perturb")
-    if cfg.workers == 1:
-        for path in todo:
-            perturb_shard(cfg.key(), str(path), str(cfg.out / path.name))
+    calls = [(cfg.key(), str(p), str(cfg.out / p.name)) for p in todo]
+    with WorkerPool(cfg.workers) as pool:  # one worker: in this process
+        for _ in pool.map(perturb_shard, calls):
             bar.update(1)
-    else:
-        # spawn: a forked worker must not inherit a parent's GL context (docs/robot.md).
-        ctx = mp.get_context("spawn")
-        with cf.ProcessPoolExecutor(cfg.workers, mp_context=ctx) as pool:
-            jobs = [
-                pool.submit(perturb_shard, cfg.key(), str(p), str(cfg.out / p.name)) for p in todo
-            ]
-            for job in cf.as_completed(jobs):
-                job.result()
-                bar.update(1)
     bar.close()
     shards = [read_shard_attrs(cfg.out / p.name) for p in sources]
     summary = {

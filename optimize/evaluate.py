@@ -7,10 +7,8 @@ a ``morphgym.make_vec`` vector env so that the policy acts on a batch of observa
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import dataclasses
 import math
-import multiprocessing as mp
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -19,6 +17,7 @@ import tyro
 import morphgym
 from morphgym.constants import MAX_EPISODE_STEPS
 from morphgym.morphology import MorphLike, Morphology
+from morphgym.workers import WorkerPool
 from optimize.app.flags import flag
 from optimize.errors import OptimizeError
 
@@ -376,16 +375,9 @@ def evaluate(
         for c in (seeds[i::workers] for i in range(workers))
         if c
     ]
-    if cfg.backend == "ray":
-        from optimize.ray_backend import map_tasks
-
-        rows = [r for batch in map_tasks(_run_batch, calls) for r in batch]
-    elif workers == 1:
-        rows = _run_batch(*calls[0])
-    else:
-        with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-            futures = [pool.submit(_run_batch, *call) for call in calls]
-            rows = [r for f in futures for r in f.result()]
+    backend = "ray" if cfg.backend == "ray" else None  # one process worker: in this process
+    with WorkerPool(workers, backend) as pool:
+        rows = [r for batch in pool.map(_run_batch, calls, ordered=True) for r in batch]
     rows.sort(key=lambda r: r[0])
     return EvalResult(
         task=task,

@@ -15,7 +15,6 @@ import concurrent.futures as cf
 import dataclasses
 import functools
 import json
-import multiprocessing as mp
 import os
 import sys
 import time
@@ -31,6 +30,7 @@ import tyro
 from tqdm import tqdm
 
 from morphgym import DELTA_RANGES, LINKS, TASKS, Morphology
+from morphgym.workers import WorkerPool
 from optimize.app.flags import split_fields
 from optimize.errors import SearchError
 from optimize.evaluate import HELD_OUT_SEED, SCORES, EvalConfig, EvalResult, Score, evaluate
@@ -391,10 +391,7 @@ class _Loop:
 
     def run(self, resumed: list[Progress], todo: int) -> None:
         cfg = self.cfg
-        ctx = mp.get_context("spawn")
-        pool = (
-            cf.ProcessPoolExecutor(cfg.parallel, mp_context=ctx) if cfg.parallel > 1 else _Inline()
-        )
+        pool = WorkerPool(cfg.parallel)  # one design at a time: in this process
         try:
             with pool:
                 for p in resumed:
@@ -419,7 +416,7 @@ class _Loop:
         finally:
             self.bar.close()
 
-    def _next(self, pool: Any, p: Progress) -> None:
+    def _next(self, pool: WorkerPool, p: Progress) -> None:
         """Submits the next rung of ``p``, or tells it complete when it has all its episodes."""
         if p.episodes >= self.rungs[-1]:
             self._tell(p, optuna.trial.TrialState.COMPLETE)
@@ -428,7 +425,7 @@ class _Loop:
         args = (self.cfg, p.deltas, p.episodes, stop, self.evaluator, self.objective)
         self.running[pool.submit(_rung, *args)] = (p, p.episodes)
 
-    def _rung_done(self, pool: Any, p: Progress, first: int, future: cf.Future) -> None:
+    def _rung_done(self, pool: WorkerPool, p: Progress, first: int, future: cf.Future) -> None:
         try:
             result = future.result()
         except Exception as exc:
@@ -522,24 +519,6 @@ def _no_trial_completed(cfg: SearchConfig, study: optuna.Study) -> str:
         f"all {len(failed)} trial(s) of study {cfg.study!r} failed; trial {failed[0].number} "
         f"raised {cause} (full traceback: the trial's user attribute 'error')"
     )
-
-
-class _Inline:
-    """A one-worker stand-in for an executor: runs each job when submitted."""
-
-    def __enter__(self) -> _Inline:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        return None
-
-    def submit(self, fn: Callable, *args: Any) -> cf.Future:
-        future: cf.Future = cf.Future()
-        try:
-            future.set_result(fn(*args))
-        except Exception as exc:
-            future.set_exception(exc)
-        return future
 
 
 def summarize(

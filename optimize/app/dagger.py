@@ -13,10 +13,8 @@ a kill picks up where it stopped.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import dataclasses
 import json
-import multiprocessing as mp
 import sys
 import time
 from pathlib import Path
@@ -188,6 +186,7 @@ def rollouts(cfg: DaggerConfig, r: int, policy: Path, image_size: int) -> list[P
     """Round ``r``'s rollout shards (the missing units only), ``cfg.episodes`` per task; returns
     their folders (`rollout_folders`)."""
     from morphgym.dataset import shard_name
+    from morphgym.workers import WorkerPool
 
     folders = rollout_folders(cfg, r)
     first = cfg.round_seed(r)
@@ -204,24 +203,24 @@ def rollouts(cfg: DaggerConfig, r: int, policy: Path, image_size: int) -> list[P
                 todo.append((task, seeds, folder / shard_name(unit)))
     total = units * len(folders)
     bar = tqdm(total=total, initial=total - len(todo), desc=f"dagger round {r}", unit="shard")
-    with cf.ProcessPoolExecutor(cfg.workers, mp_context=mp.get_context("spawn")) as pool:
-        futures = [
-            pool.submit(
-                _rollout_unit,
-                str(policy),
-                cfg.mode,
-                task,
-                image_size,
-                seeds,
-                cfg.beta,
-                cfg.max_steps,
-                str(path),
-                cfg.labels,
-            )
-            for task, seeds, path in todo
-        ]
-        for future in cf.as_completed(futures):
-            future.result()
+    calls = [
+        (
+            str(policy),
+            cfg.mode,
+            task,
+            image_size,
+            seeds,
+            cfg.beta,
+            cfg.max_steps,
+            str(path),
+            cfg.labels,
+        )
+        for task, seeds, path in todo
+    ]
+    # Processes even for one worker, as always: the rollouts' policy copy and renderers go with
+    # them, and the trainer that runs next in this process has its memory back.
+    with WorkerPool(cfg.workers, "process") as pool:
+        for _ in pool.map(_rollout_unit, calls):
             bar.update(1)
     bar.close()
     return folders
