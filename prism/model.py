@@ -157,10 +157,16 @@ class ImageEncoder(nn.Module):
         goal: torch.Tensor,
         task: torch.Tensor,
         state: torch.Tensor | None = None,
+        cnn: nn.Module | None = None,
     ) -> torch.Tensor:
         """`image` (B, 3, H, W) in [0, 1], `goal` (B, 7) standardised, `task` (B, 4), and `state`
-        (B, k) standardised when the encoder reads one → (B, D)."""
-        return self.embed(self.features(image - 0.5, task), goal, task, state)
+        (B, k) standardised when the encoder reads one → (B, D). With `cnn`, a `pixel_cnn` copy
+        (acting), `image` is the (B, 3, H, W) uint8 pixels as they come."""
+        if cnn is None:
+            x = image - 0.5
+        else:  # one pass over the pixels, in the copy's dtype (`pixel_cnn`)
+            x = image.to(next(cnn.parameters()).dtype).sub_(127.5)
+        return self.embed(self.features(x, task, cnn), goal, task, state)
 
     def features(
         self, x: torch.Tensor, task: torch.Tensor, cnn: nn.Module | None = None
@@ -250,13 +256,17 @@ class MagicModel(nn.Module):
         """Device of the weights."""
         return next(self.parameters()).device
 
-    def prepare(self, batch: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    def prepare(
+        self, batch: Mapping[str, torch.Tensor], pixels: bool = False
+    ) -> dict[str, torch.Tensor]:
         """Move a batch to the model's device and put it in the networks' input space.
 
         Args:
             batch: `image` (B, H, W, 3) uint8 (optional), `goal`, `task`, `morph`, `privileged`
                 (B, width) float32 and optionally `action` (B, 8) env actions, and a chunked
                 dataset's `action_chunk` (B, k, 8) env actions with their `action_chunk_mask`.
+            pixels: keep `image` as its uint8 pixels, (B, 3, H, W), for `encode_onboard` with a
+                `pixel_cnn` copy.
 
         Returns:
             The same keys: `image` (B, 3, H, W) float in [0, 1] (channels-last), the low-dim inputs,
@@ -266,8 +276,10 @@ class MagicModel(nn.Module):
         out = {key: value.to(device, non_blocking=True) for key, value in batch.items()}
         norm = self.normalizer
         if "image" in out:
-            image = out["image"].permute(0, 3, 1, 2).float() / 255.0
-            out["image"] = image.contiguous(memory_format=torch.channels_last)
+            image = out["image"].permute(0, 3, 1, 2)
+            if not pixels:
+                image = (image.float() / 255.0).contiguous(memory_format=torch.channels_last)
+            out["image"] = image
         for key, standardise in (
             ("goal", norm.goal),
             ("morph", norm.morph),
@@ -291,11 +303,13 @@ class MagicModel(nn.Module):
         columns: torch.Tensor = self.onboard_columns  # type: ignore[assignment]  # a buffer
         return inputs["privileged"][:, columns]
 
-    def encode_onboard(self, inputs: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        """z_R (B, D) from prepared `image`, `goal`, `task` (and `privileged` when R reads some)."""
-        return self.onboard_encoder(
-            inputs["image"], self.onboard_goal(inputs), inputs["task"], self.onboard_state(inputs)
-        )
+    def encode_onboard(
+        self, inputs: Mapping[str, torch.Tensor], cnn: nn.Module | None = None
+    ) -> torch.Tensor:
+        """z_R (B, D) from prepared `image`, `goal`, `task` (and `privileged` when R reads some);
+        with `cnn`, an `ImageEncoder.pixel_cnn` copy, from the `image` of `prepare(pixels=True)`."""
+        goal, state = self.onboard_goal(inputs), self.onboard_state(inputs)
+        return self.onboard_encoder(inputs["image"], goal, inputs["task"], state, cnn)
 
     def encode_privileged(self, inputs: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """z_P (B, D) from prepared `privileged`, `task`."""

@@ -206,18 +206,12 @@ class Policy:
         cnn = self._cnn() if mode == "onboard" else None
         with torch.inference_mode():
             tensors = {key: torch.from_numpy(value) for key, value in batch.items()}
-            pixels = tensors.pop("image", None)
-            inputs = model.prepare(tensors)
+            # the uint8 pixels go straight to the CNN (`ImageEncoder.pixel_cnn`)
+            inputs = model.prepare(tensors, pixels=True)
             if cnn is None:
                 z = model.encode_privileged(inputs)
-            else:  # the uint8 pixels go straight to the CNN (`ImageEncoder.pixel_cnn`)
-                assert pixels is not None
-                x = pixels.to(model.device).permute(0, 3, 1, 2).to(self._dtype).sub_(127.5)
-                encoder, task = model.onboard_encoder, inputs["task"]
-                features = encoder.features(x, task, cnn)
-                z = encoder.embed(
-                    features, model.onboard_goal(inputs), task, model.onboard_state(inputs)
-                )
+            else:
+                z = model.encode_onboard(inputs, cnn)
             head = model.policy_chunk if chunk else model.policy
             action = model.to_env_action(head(z, model.encode_morph(inputs)))
         out = action.cpu().numpy().astype(np.float32)

@@ -113,6 +113,20 @@ def test_act_computes_what_training_computes(
     np.testing.assert_allclose(actions, _training_path(model, obs), atol=2e-5, rtol=0)
 
 
+def test_encode_onboard_reads_raw_pixels_through_a_pixel_cnn(policy: Policy) -> None:
+    """`prepare(pixels=True)` keeps the uint8 pixels as (B, 3, H, W); `encode_onboard` with a
+    `pixel_cnn` copy reads them (the forward pass `act` runs) and gives the training path's z_R."""
+    model = policy.model
+    obs = random_observation(batch=3, seed=4)
+    batch = {k: torch.tensor(np.array(v)) for k, v in obs.items() if k != "privileged"}
+    with torch.no_grad():
+        pixels = model.prepare(batch, pixels=True)
+        assert pixels["image"].dtype == torch.uint8 and pixels["image"].shape == (3, 3, 32, 32)
+        cnn = model.onboard_encoder.pixel_cnn()
+        z = model.encode_onboard(pixels, cnn)
+        torch.testing.assert_close(z, model.encode_onboard(model.prepare(batch)), atol=2e-5, rtol=0)
+
+
 def test_bfloat16_act_is_close_to_float32(policy: Policy) -> None:
     """bfloat16 convolutions change the actions by rounding only; an unknown precision is named."""
     fast = Policy(policy.model, policy.config, precision="bfloat16")
