@@ -97,9 +97,12 @@ class PerturbConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "data", Path(self.data))
         object.__setattr__(self, "out", Path(self.out))
-        if self.frames < 1 or self.workers < 1:
+        # frames 0 is a config of no perturbed frames (magic run's --perturb.frames 0: the
+        # paper's data); perturb() refuses it
+        if self.frames < 0 or self.workers < 1:
             raise EnvConfigError(
-                f"frames and workers must be >= 1, got frames={self.frames}, workers={self.workers}"
+                f"frames must be >= 0 and workers >= 1, got frames={self.frames}, "
+                f"workers={self.workers}"
             )
         if not (np.isfinite(self.joints) and 0 < self.joints <= 1.0):
             raise EnvConfigError(f"joints must lie in (0, 1] rad, got {self.joints}")
@@ -275,6 +278,8 @@ def perturb_shard(cfg_key: dict[str, Any], source: str, out: str) -> dict[str, A
 
 def perturb(cfg: PerturbConfig) -> dict[str, Any]:
     """Runs the pass (resuming what is on disk) and returns its summary (also ``perturb.json``)."""
+    if cfg.frames < 1:
+        raise EnvConfigError(f"frames must be >= 1 to perturb, got {cfg.frames}")
     sources = shard_paths(cfg.data)
     if not sources:
         raise EnvConfigError(f"no shard-*.hdf5 in {str(cfg.data)!r}: collect a dataset first")

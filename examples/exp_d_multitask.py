@@ -32,7 +32,8 @@ def main() -> None:
 
     cfg = scale.base.updated(
         out=scale.root / "multitask",
-        collect={"tasks": TASKS, "episodes": scale.multitask_episodes},
+        tasks=TASKS,
+        collect={"episodes": scale.multitask_episodes},
         train={"steps": scale.multitask_train_steps},
     )
     run(cfg, stages=("collect", "train"))

@@ -58,56 +58,37 @@ from matplotlib.figure import Figure
 
 from morphgym import TASKS, Morphology
 from optimize import experiments as X
-from optimize.app.config import CollectSettings, RunConfig
-from optimize.app.dagger import DaggerConfig, dagger, dagger_cost
-from optimize.app.pipeline import StageTimer, collect_stage, perturb_stage_name, perturbed_tasks
-from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, wilson_interval
-from prism import (
-    AugmentConfig,
-    ModelConfig,
-    PRISMConfig,
-    PrismDataset,
-    load_policy,
-    snapshots,
-    write_ensemble,
-)
+from optimize.app.dagger import DaggerConfig
+from optimize.app.pipeline import StageTimer, collect_stage, perturb_stage_name
+from optimize.evaluate import EvalConfig, EvalResult
+from prism import PRISMConfig, PrismDataset, load_policy, snapshots, write_ensemble
 
 NAME = "onboard_manip"
 MANIPULATION = TASKS[1:]
 
 
-@dataclasses.dataclass(frozen=True)
-class Scale:
-    """Data, training and evaluation sizes of one scale (``small`` is experiment D's)."""
-
-    episodes: int  # demonstrations per task on random designs
-    steps: int
-    batch_size: int
-    image_size: int
-    eval_episodes: int  # per task, human design
-    dagger_episodes: int = 128  # rollouts per task of a DAgger round (the *-dagger arm)
-
-
-def _experiment_d(name: str) -> Scale:
-    """Experiment D's sizes at scale ``name`` (optimize.experiments.SCALES)."""
-    d = X.SCALES[name]  # type: ignore[index]
-    return Scale(
-        episodes=d.multitask_episodes,
-        steps=d.multitask_steps,
-        batch_size=d.preset.train.batch_size,
-        image_size=d.image_size,
-        eval_episodes=d.eval_episodes,
+def _experiment_d(scale: X.Scale) -> X.Scale:
+    """``scale`` with experiment D's demonstrations a task and steps as its preset's."""
+    return scale.resized(
+        collect={"episodes": scale.multitask_episodes}, train={"steps": scale.multitask_steps}
     )
 
 
-SCALES = {
-    "tiny": Scale(
-        episodes=3, steps=20, batch_size=16, image_size=32, eval_episodes=2, dagger_episodes=2
+#: Values of ``optimize.experiments.Scale`` (its module docstring says how): an arm trains on the
+#: preset's ``collect.episodes`` demonstrations a task for ``train.steps`` (times its
+#: ``steps_factor``); π_R and π_P are scored on ``eval_episodes`` a task.
+SCALES: dict[str, X.Scale] = {
+    "tiny": _experiment_d(
+        dataclasses.replace(X.SCALES["tiny"], eval_episodes=2, dagger_episodes=2)
     ),
-    "small": _experiment_d("small"),
-    "medium": _experiment_d("medium"),
+    "small": _experiment_d(X.SCALES["small"]),
+    "medium": _experiment_d(X.SCALES["medium"]),
 }
 
+#: Perturbed frames in every task's pre-contact phases with the target rotation, and with 3× the
+#: steps the default arm (``DEFAULT_ARM``), whose fields most arms change in one.
+_ALL: dict[str, Any] = {"rotation_action": "target", "perturb_frames": 32, "perturb_tasks": TASKS}
+_DEFAULT = _ALL | {"steps_factor": 3}
 #: The arms: row 0 is the paper's PRISM; ``rotation_action`` and ``steps_factor`` change the
 #: training, ``perturb_frames`` adds perturbed frames to the ``perturb_tasks`` (reach unless named;
 #: ``magic run --perturb-frames``).
@@ -118,149 +99,58 @@ ARMS: dict[str, dict[str, Any]] = {
     "target-3x": {"rotation_action": "target", "steps_factor": 3},
     "perturb-32-target-3x": {"rotation_action": "target", "perturb_frames": 32, "steps_factor": 3},
     # perturbed frames in every task's pre-contact phases (morphgym.perturb.PHASES)
-    "perturb-all-target": {
-        "rotation_action": "target",
-        "perturb_frames": 32,
-        "perturb_tasks": TASKS,
-    },
-    "perturb-all-target-3x": {
-        "rotation_action": "target",
-        "perturb_frames": 32,
-        "perturb_tasks": TASKS,
-        "steps_factor": 3,
-    },
+    "perturb-all-target": _ALL,
+    "perturb-all-target-3x": _DEFAULT,
     # the same with the phase after the last drawn one allowed as a label (grasp, release, push)
-    "perturb-next-target-3x": {
-        "rotation_action": "target",
-        "perturb_frames": 32,
-        "perturb_tasks": TASKS,
-        "perturb_labels": "next",
-        "steps_factor": 3,
-    },
+    "perturb-next-target-3x": _ALL | {"perturb_labels": "next", "steps_factor": 3},
     # the default arm with encoder R keeping where things are: a spatial soft-argmax of 32
     # keypoints (Levine et al. 2016; not yet run on these tasks), or CoordConv's two
     # pixel-coordinate channels (docs/results.md, "CoordConv channels for encoder R")
-    "perturb-all-target-3x-keypoint": {
-        "rotation_action": "target",
-        "perturb_frames": 32,
-        "perturb_tasks": TASKS,
-        "steps_factor": 3,
-        "model": {"image_encoder": "keypoint"},
-    },
-    "perturb-all-target-3x-coord": {
-        "rotation_action": "target",
-        "perturb_frames": 32,
-        "perturb_tasks": TASKS,
-        "steps_factor": 3,
-        "model": {"coord_channels": True},
-    },
+    "perturb-all-target-3x-keypoint": _DEFAULT | {"model": {"image_encoder": "keypoint"}},
+    "perturb-all-target-3x-coord": _DEFAULT | {"model": {"coord_channels": True}},
     # the default arm with the task in the convolutions (FiLM): against the task interference of
     # one small CNN serving four tasks (docs/notebook/onboard-manipulation.md, "More demonstrations")
-    "perturb-all-target-3x-film": {
-        "rotation_action": "target",
-        "perturb_frames": 32,
-        "perturb_tasks": TASKS,
-        "steps_factor": 3,
-        "model": {"task_film": True},
-    },
+    "perturb-all-target-3x-film": _DEFAULT | {"model": {"task_film": True}},
     # the default arm with action chunks (ACT, Zhao et al. 2023): the head predicts the next 8
     # actions, and each step executes the temporal ensemble of the last 8 chunks' predictions,
     # against the closed-loop drift of a one-frame π_R (and place's "just before / just after"
     # the release; docs/results.md, "Action chunks")
-    "perturb-all-target-3x-chunk8": {
-        "rotation_action": "target",
-        "perturb_frames": 32,
-        "perturb_tasks": TASKS,
-        "steps_factor": 3,
-        "model": {"action_chunk": 8},
-    },
+    "perturb-all-target-3x-chunk8": _DEFAULT | {"model": {"action_chunk": 8}},
     # the default arm with DrQ's random shift of every training image (±4 px at 64²): against
     # encoder R's over-fitting to the demonstrations' images
-    "perturb-all-target-3x-shift": {
-        "rotation_action": "target",
-        "perturb_frames": 32,
-        "perturb_tasks": TASKS,
-        "steps_factor": 3,
-        "augment": {"shift": 4},
-    },
+    "perturb-all-target-3x-shift": _DEFAULT | {"augment": {"shift": 4}},
     # the default arm with proprioception: encoder R also reads the arm's joint angles (privileged
     # in the paper; a real robot's encoders measure them), so the camera must find the task, not
     # the hand. Beyond the paper; π_R collapsed on seed 0 (docs/notebook/onboard-manipulation.md)
-    "perturb-all-target-3x-joints": {
-        "rotation_action": "target",
-        "perturb_frames": 32,
-        "perturb_tasks": TASKS,
-        "steps_factor": 3,
-        "model": {"onboard_state": ("joints",)},
-    },
+    "perturb-all-target-3x-joints": _DEFAULT | {"model": {"onboard_state": ("joints",)}},
     # the default arm with a moving average of the weights (Polyak averaging, decay 0.999):
     # against the noise of the last steps' weights, the seeds' spread above. The run's own
     # optimiser weights are scored too (row "<arm>@raw"), the same training: a paired comparison
-    "perturb-all-target-3x-ema": {
-        "rotation_action": "target",
-        "perturb_frames": 32,
-        "perturb_tasks": TASKS,
-        "steps_factor": 3,
-        "ema_decay": 0.999,
-    },
+    "perturb-all-target-3x-ema": _DEFAULT | {"ema_decay": 0.999},
     # the default arm with Adam's rate falling along a half cosine to 0 over the 18 000 steps:
     # like the average, against the noise of the last steps, but by taking smaller ones
-    "perturb-all-target-3x-cosine": {
-        "rotation_action": "target",
-        "perturb_frames": 32,
-        "perturb_tasks": TASKS,
-        "steps_factor": 3,
-        "lr_schedule": "cosine",
-    },
+    "perturb-all-target-3x-cosine": _DEFAULT | {"lr_schedule": "cosine"},
     # the default arm with AdamW's decoupled weight decay 0.1, against over-fitting: encoder R
     # places the hand 2-3.5x worse on held-out episodes than on its training frames
-    "perturb-all-target-3x-wd": {
-        "rotation_action": "target",
-        "perturb_frames": 32,
-        "perturb_tasks": TASKS,
-        "steps_factor": 3,
-        "weight_decay": 0.1,
-    },
+    "perturb-all-target-3x-wd": _DEFAULT | {"weight_decay": 0.1},
     # the default arm with 3x the perturbed frames (96 per demonstration): on reach the encoder
     # lacked hand poses it had not seen more than steps (bench/pose_probe.py); the perturbed
     # folders of another count need another --runs
-    "perturb96-all-target-3x": {
-        "rotation_action": "target",
-        "perturb_frames": 96,
-        "perturb_tasks": TASKS,
-        "steps_factor": 3,
-    },
+    "perturb96-all-target-3x": _DEFAULT | {"perturb_frames": 96},
     # the averaged arm trained straight for 24 000 steps: as long as the averaged arm and its
     # 6000-step continuation together, without the continuation's restart of Adam
-    "perturb-all-target-4x-ema": {
-        "rotation_action": "target",
-        "perturb_frames": 32,
-        "perturb_tasks": TASKS,
-        "steps_factor": 4,
-        "ema_decay": 0.999,
-    },
+    "perturb-all-target-4x-ema": _ALL | {"steps_factor": 4, "ema_decay": 0.999},
     # the coordinate channels with a moving average: the start of the -finetune arm below, which
     # combines the two levers that lie above the default arm's six networks (docs/results.md)
-    "perturb-all-target-3x-coord-ema": {
-        "rotation_action": "target",
-        "perturb_frames": 32,
-        "perturb_tasks": TASKS,
-        "steps_factor": 3,
-        "model": {"coord_channels": True},
-        "ema_decay": 0.999,
-    },
+    "perturb-all-target-3x-coord-ema": (
+        _DEFAULT | {"model": {"coord_channels": True}, "ema_decay": 0.999}
+    ),
     # the default arm with its weights kept at six steps along the way (every 3000 at small):
     # the same training, so that its last step is the default arm's network. Each task's network
     # is then chosen among them by π_R's success on validation episodes (seeds from
     # --select-seed, never the test seeds): rows "<arm>@best" (one step for every task),
     # "<arm>@per-task" and, over the training seeds, "<arm>@per-task-seeds"
-    "perturb-all-target-3x-select": {
-        "rotation_action": "target",
-        "perturb_frames": 32,
-        "perturb_tasks": TASKS,
-        "steps_factor": 3,
-        "snapshots": 6,
-    },
+    "perturb-all-target-3x-select": _DEFAULT | {"snapshots": 6},
 }
 #: Arms that continue another arm's run (``start``, trained first when missing) on its data for
 #: the scale's ``steps`` more (a third of the ``-3x`` arms'): one DAgger round on pick, place and
@@ -298,7 +188,7 @@ DEFAULT_ARM = "perturb-all-target-3x"
 
 
 @dataclasses.dataclass(frozen=True)
-class Args:
+class Args(X.OnboardArgs):
     """π_R on pick, place and close: collect, train and evaluate at experiment D's scale."""
 
     scale: Annotated[
@@ -312,12 +202,9 @@ class Args:
         "paper",
         DEFAULT_ARM,
     )
-    seeds: Annotated[tuple[int, ...], tyro.conf.arg(help="training seeds")] = (0,)
-    eval_seed: Annotated[int, tyro.conf.arg(help="first held-out episode seed")] = HELD_OUT_SEED
     runs: Annotated[Path | None, tyro.conf.arg(help="run folder (default runs/onboard_manip)")] = (
         None
     )
-    workers: Annotated[int, tyro.conf.arg(help="collection and evaluation processes")] = 2
     name: Annotated[str, tyro.conf.arg(help="file stem of the results")] = NAME
     insert_tol: Annotated[
         float | None,
@@ -364,22 +251,19 @@ class Args:
 
 
 def data_folders(
-    arm: str, root: Path, scale: Scale, workers: int, insert_tol: float | None = None
+    arm: str, root: Path, scale: X.Scale, insert_tol: float | None = None
 ) -> tuple[list[Path], float]:
-    """The four tasks' demonstrations (plus the arm's perturbed frames), collected or
-    resumed in ``root/data``; and their wall [s] as the stages recorded it."""
-    cfg = RunConfig(
+    """The four tasks' demonstrations (plus the arm's perturbed frames), collected at the scale's
+    sizes or resumed in ``root/data``; and their wall [s] as the stages recorded it."""
+    cfg = scale.preset.updated(
         out=root,
-        collect=CollectSettings(
-            tasks=TASKS,
-            episodes=scale.episodes,
-            image_size=scale.image_size,
-            workers=workers,
-            perturb_frames=ARMS[arm].get("perturb_frames", 0),
-            perturb_tasks=ARMS[arm].get("perturb_tasks", ("reach",)),
-            perturb_labels=ARMS[arm].get("perturb_labels", "nearest"),
-            insert_tol=insert_tol,
-        ),
+        tasks=TASKS,
+        perturb_tasks=ARMS[arm].get("perturb_tasks", ("reach",)),
+        collect={"insert_tol": insert_tol},
+        perturb={
+            "frames": ARMS[arm].get("perturb_frames", 0),
+            "labels": ARMS[arm].get("perturb_labels", "nearest"),
+        },
     )
     log: dict[str, Any] = {}
     folders = collect_stage(cfg, StageTimer(log))
@@ -388,34 +272,13 @@ def data_folders(
     saved |= {stage: row["wall_s"] for stage, row in log.items()}
     walls.write_text(json.dumps(saved, indent=1))
     stages = [f"collect/{t}" for t in TASKS] + [
-        perturb_stage_name(cfg, t) for t in perturbed_tasks(cfg)
+        perturb_stage_name(cfg, t) for t in cfg.perturbed_tasks()
     ]
     return folders, sum(saved.get(s, 0.0) for s in stages)
 
 
-def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
-    fields = ARMS[arm]
-    return PRISMConfig(
-        out=out,
-        steps=scale.steps * fields.get("steps_factor", 1),
-        batch_size=scale.batch_size,
-        seed=seed,
-        ema_decay=fields.get("ema_decay", 0.0),
-        snapshot_every=scale.steps * fields.get("steps_factor", 1) // fields.get("snapshots", 1)
-        if "snapshots" in fields
-        else 0,
-        lr_schedule=fields.get("lr_schedule", "constant"),
-        weight_decay=fields.get("weight_decay", 0.0),
-        rotation_action=fields.get("rotation_action", "delta"),
-        model=ModelConfig(**fields.get("model", {})),
-        augment=AugmentConfig(**fields.get("augment", {})),
-        progress=False,
-        resume=True,
-    )
-
-
 def trained(
-    arm: str, seed: int, root: Path, scale: Scale, folders: list[Path], workers: int
+    arm: str, seed: int, root: Path, scale: X.Scale, folders: list[Path]
 ) -> tuple[PRISMConfig, float]:
     """The arm's run for ``seed`` in ``root/<arm>-s<seed>``, trained or resumed on ``folders``
     (a derived arm's after its start's run): its config and its training wall [s] (a DAgger
@@ -425,25 +288,25 @@ def trained(
     # images held in memory: at these sizes reading them from HDF5 halves the speed
     dataset = functools.partial(PrismDataset, folders, cache_images=True)
     if "start" not in fields:
-        cfg = arm_config(arm, scale, seed, out)
+        cfg = X.arm_config(fields, scale, seed, out)
         return cfg, X.train_or_resume(cfg, dataset, "onboard manipulation")
-    start, _ = trained(fields["start"], seed, root, scale, folders, workers)
+    start, _ = trained(fields["start"], seed, root, scale, folders)
+    steps = scale.preset.train.steps
     if "dagger" in fields:
-        rounds = dagger(
-            DaggerConfig(
-                policy=start.out,
-                data=tuple(folders),
-                out=out,
-                task=MANIPULATION,
-                episodes=scale.dagger_episodes,
-                steps=scale.steps,
-                workers=workers,
-                cache_images=True,
-                **fields["dagger"],
-            )
+        rounds = DaggerConfig(
+            policy=start.out,
+            data=tuple(folders),
+            out=out,
+            task=MANIPULATION,
+            episodes=scale.dagger_episodes,
+            steps=steps,
+            workers=scale.workers,
+            cache_images=True,
+            **fields["dagger"],
         )
-        return load_policy(rounds[-1]).config, dagger_cost(rounds, workers)
-    cfg = dataclasses.replace(start, out=out, init=start.out, steps=scale.steps, resume=True)
+        policy, cost = X.dagger_rounds(rounds)
+        return load_policy(policy).config, cost
+    cfg = dataclasses.replace(start, out=out, init=start.out, steps=steps, resume=True)
     return cfg, X.train_or_resume(cfg, dataset, "onboard manipulation")
 
 
@@ -466,26 +329,19 @@ def _summary(result: EvalResult) -> dict[str, Any]:
 
 
 def main(args: Args) -> dict[str, Any]:
-    scale = SCALES[args.scale]
-    if args.image_size is not None:
-        scale = dataclasses.replace(scale, image_size=args.image_size)
-    root = (args.runs or Path("runs/onboard_manip")) / args.scale
-    results = (args.runs / "results") if args.runs else Path("docs/results")
-    evals = EvalConfig(
-        episodes=scale.eval_episodes,
-        seed=args.eval_seed,
-        workers=args.workers,
-        image_size=scale.image_size,
-    )
+    scale = X.chosen_scale(SCALES[args.scale], args.eval_seed, args.workers, args.image_size)
+    root, results = X.run_folders(args.runs, NAME, args.scale)
+    evals = scale.eval_config("onboard")
+    demonstrations = scale.preset.collect.episodes
     validation = dataclasses.replace(evals, seed=args.select_seed, mode="onboard")
     t0 = time.perf_counter()
     rows = []
     for arm in args.arms:
-        folders, collect_s = data_folders(arm, root, scale, args.workers, args.insert_tol)
+        folders, collect_s = data_folders(arm, root, scale, args.insert_tol)
         runs: list[tuple[PRISMConfig, float]] = []
         candidates: dict[str, dict[str, Any]] = {}  # the snapshots of every seed, validated
         for seed in args.seeds:
-            cfg, train_s = trained(arm, seed, root, scale, folders, args.workers)
+            cfg, train_s = trained(arm, seed, root, scale, folders)
             runs.append((cfg, train_s))
             # an averaged run is also scored with its optimiser's weights, a chunked one with
             # each chunk's first action only and with an ensemble favouring the newer chunks:
@@ -500,7 +356,7 @@ def main(args: Args) -> dict[str, Any]:
                     "arm": arm + suffix,
                     "seed": seed,
                     "config": ARMS[arm] | variant,
-                    "demonstrations_per_task": scale.episodes,
+                    "demonstrations_per_task": demonstrations,
                     "steps": cfg.steps,
                     "collect_min": collect_s / 60,
                     "train_min": train_s / 60,
@@ -530,22 +386,15 @@ def main(args: Args) -> dict[str, Any]:
                 "arm": f"{arm}+ensemble",
                 "seed": seeds,
                 "config": ARMS[arm] | {"ensemble": list(args.seeds)},
-                "demonstrations_per_task": scale.episodes,
+                "demonstrations_per_task": demonstrations,
                 "steps": runs[0][0].steps,
                 "collect_min": collect_s / 60,
                 "train_min": sum(t for _, t in runs) / 60,
                 "policy": str(out),
             }
             rows.append(scored_row(row, out, evals))
-    payload = {
-        "experiment": NAME,
-        "scale": dataclasses.asdict(scale) | {"name": args.scale},
-        "eval_seed": args.eval_seed,
-        "design": "human",
-        "wall_min": (time.perf_counter() - t0) / 60,
-        "written": time.strftime("%Y-%m-%d %H:%M"),
-        "rows": rows,
-    }
+    sizes = {"dagger_episodes": scale.dagger_episodes}
+    payload = X.result_payload(NAME, scale, sizes, rows, t0, design="human")
     write(results, payload, args.name)
     shown = DEFAULT_ARM if DEFAULT_ARM in args.arms else args.arms[0]
     print(f"onboard manipulation: {_line(next(r for r in rows if r['arm'] == shown))}")
@@ -605,13 +454,8 @@ def scored_row(row: dict[str, Any], policy: Path | None, evals: EvalConfig) -> d
         row[f"{task} π_P"] = scored(network, task, "privileged", evals)
     row["eval_min"] = (time.perf_counter() - t_eval) / 60
     for suffix in ("", " π_P"):  # pooled over the three manipulation tasks
-        wins = sum(row[t + suffix]["wins"] for t in MANIPULATION)
-        n = sum(row[t + suffix]["episodes"] for t in MANIPULATION)
-        row["manipulation" + suffix] = {
-            "success": wins / n,
-            "ci95": list(wilson_interval(wins, n)),
-            "episodes": n,
-        }
+        pooled = [row[t + suffix] for t in MANIPULATION]
+        row["manipulation" + suffix] = X.pool(pooled, per_row=False)
     print(f"onboard manipulation: {row['arm']} seed {row['seed']}: {_line(row)}", flush=True)
     return row
 

@@ -5,7 +5,7 @@ from ``--eval-seed``, 10⁶ by default) of the human design and of 8 fixed rando
 on the human design. Every stage resumes what is on disk (``--runs``).
 
 Without ``--ablation`` or ``--arms`` it trains row 0 (``paper``) and the project's default
-configuration (the scale's ``default_arm``: perturbed frames and the target rotation, with three
+configuration (``DEFAULT_ARMS[scale]``: perturbed frames and the target rotation, with three
 times the steps at ``small``). With it, every
 arm of ``ARMS``: row 0 is the paper's PRISM, each other arm changes one thing (docs/results.md,
 "What makes π_R see"). ``--seeds 0 1`` adds training seeds.
@@ -21,8 +21,13 @@ evaluation ~6–10 min an arm). ``--ablation`` multiplies the training and evalu
     python examples/exp_onboard_reach.py --scale small --ablation --seeds 0 1
 
 Writes docs/results/onboard_reach.{md,json,png} (under ``--runs`` when given). Its last line is
-``onboard reach: human H random R privileged P`` for the first seed of the scale's ``default_arm``
+``onboard reach: human H random R privileged P`` for the first seed of the scale's default arm
 when it ran, else of the first arm.
+
+The scales are values of ``optimize.experiments.Scale`` (its module docstring says how): an arm
+trains on the preset's ``collect.episodes`` reach demonstrations for ``train.steps`` (times its
+``steps_factor``), and π_R is scored on ``eval_episodes`` a design of the human design and of
+``extra_designs`` random ones.
 """
 
 from __future__ import annotations
@@ -42,48 +47,21 @@ from morphgym import Morphology, side_by_side
 from morphgym.collect import CollectConfig, collect
 from morphgym.dataset import read_shard_attrs, shard_paths
 from morphgym.perturb import PerturbConfig, perturb
-from optimize.app.dagger import DaggerConfig, dagger, dagger_cost
-from optimize.evaluate import HELD_OUT_SEED, EvalConfig, EvalResult, wilson_interval
-from optimize.experiments import (
-    cached_evaluation,
-    fmt_design,
-    random_designs,
-    train_or_resume,
-    write_table,
-)
-from prism import ChunkFollower, PRISMConfig, PrismDataset, load_policy
+from optimize import experiments as X
+from optimize.app.dagger import DaggerConfig
+from optimize.evaluate import EvalResult
+from prism import ChunkFollower, PrismDataset, load_policy
 
 NAME = "onboard_reach"
 
-
-@dataclasses.dataclass(frozen=True)
-class Scale:
-    """Data, training and evaluation sizes of one scale."""
-
-    episodes: int  # reach demonstrations on random designs
-    steps: int  # PRISM optimiser steps
-    batch_size: int
-    image_size: int
-    eval_episodes: int  # per design
-    designs: int  # random designs beside the human one
-    #: The arm that is the project's default configuration at this scale (measured best).
-    default_arm: str = "perturb-32-target"
-
-
-SCALES = {
-    "tiny": Scale(episodes=8, steps=20, batch_size=16, image_size=32, eval_episodes=2, designs=1),
-    "quick": Scale(
-        episodes=1000, steps=4000, batch_size=64, image_size=64, eval_episodes=64, designs=8
+#: small's 64 evaluation episodes a design, on 8 random designs beside the human one
+_SMALL = dataclasses.replace(X.SCALES["small"], extra_designs=8)
+SCALES: dict[str, X.Scale] = {
+    "tiny": dataclasses.replace(X.SCALES["tiny"], eval_episodes=2).resized(
+        collect={"episodes": 8}, train={"steps": 20}
     ),
-    "small": Scale(
-        episodes=5000,
-        steps=10000,
-        batch_size=64,
-        image_size=64,
-        eval_episodes=64,
-        designs=8,
-        default_arm="perturb-32-target-3x",  # 30 000 steps: 0.64 against 0.50 at 10 000
-    ),
+    "quick": dataclasses.replace(_SMALL, name="quick"),  # the quick preset's 1000 and 4000
+    "small": _SMALL.resized(train={"steps": 10_000}),  # the preset's 30 000 is the -3x arm's
 }
 
 #: The arms of the ablation: PRISMConfig fields over the paper's configuration (row 0). Nested
@@ -124,12 +102,15 @@ ARMS: dict[str, dict[str, Any]] = {
     },
 }
 #: What the project runs by default (``magic run --config quick``); without ``--arms`` the script
-#: trains the scale's ``default_arm`` (this one, or with 3× the steps at ``small``) beside row 0.
+#: trains the scale's default arm (this one, or with 3× the steps at ``small``) beside row 0.
 DEFAULT_ARM = "perturb-32-target"
+#: The arm that is the project's default configuration at each scale (measured best): at small,
+#: 30 000 steps made 0.64 against 0.50 at 10 000.
+DEFAULT_ARMS = {"tiny": DEFAULT_ARM, "quick": DEFAULT_ARM, "small": "perturb-32-target-3x"}
 
 
 @dataclasses.dataclass(frozen=True)
-class Args:
+class Args(X.OnboardArgs):
     """What makes π_R see: collect, train and evaluate π_R on reach from scratch."""
 
     scale: Annotated[
@@ -143,12 +124,9 @@ class Args:
     arms: Annotated[
         tuple[str, ...], tyro.conf.arg(help="arms to run (default: all with --ablation)")
     ] = ()
-    seeds: Annotated[tuple[int, ...], tyro.conf.arg(help="training seeds")] = (0,)
-    eval_seed: Annotated[int, tyro.conf.arg(help="first held-out episode seed")] = HELD_OUT_SEED
     runs: Annotated[Path | None, tyro.conf.arg(help="run folder (default runs/onboard_reach)")] = (
         None
     )
-    workers: Annotated[int, tyro.conf.arg(help="collection and evaluation processes")] = 2
     designs: Annotated[
         int | None, tyro.conf.arg(help="random designs scored (default: the scale's)")
     ] = None
@@ -163,27 +141,15 @@ class Args:
             raise SystemExit(f"exp_onboard_reach: unknown arms {unknown}; valid: {list(ARMS)}")
 
 
-def arm_config(arm: str, scale: Scale, seed: int, out: Path) -> PRISMConfig:
-    """The PRISMConfig of ``arm`` at ``scale`` (the paper's PRISM plus the arm's fields)."""
-    fields = {k: v for k, v in ARMS[arm].items() if k not in ("collect", "dagger", "perturb")}
-    steps = scale.steps * fields.pop("steps_factor", 1)
-    base = PRISMConfig(out=out, steps=steps, batch_size=scale.batch_size, seed=seed)
-    model = dataclasses.replace(base.model, **fields.pop("model", {}))
-    augment = dataclasses.replace(base.augment, **fields.pop("augment", {}))
-    return dataclasses.replace(
-        base, model=model, augment=augment, progress=False, resume=True, **fields
-    )
-
-
-def arm_data(arm: str, root: Path, scale: Scale, workers: int) -> tuple[Path, float]:
+def arm_data(arm: str, root: Path, scale: X.Scale) -> tuple[Path, float]:
     """The arm's dataset folder, collected (or resumed) with its ``collect`` fields; its wall [s]."""
     fields = ARMS[arm].get("collect", {})
     name = "data" + "".join(f"-{k}{v}" for k, v in sorted(fields.items()))
     cfg = CollectConfig(
         task="reach",
-        episodes=scale.episodes,
+        episodes=scale.preset.collect.episodes,
         morph="random",
-        workers=workers,
+        workers=scale.workers,
         out=root / name,
         image_size=scale.image_size,
         **fields,
@@ -192,7 +158,7 @@ def arm_data(arm: str, root: Path, scale: Scale, workers: int) -> tuple[Path, fl
     # The wall of the whole collection (this call may only have resumed it): the units' own wall
     # times shared among the workers.
     units = [read_shard_attrs(p) for p in shard_paths(cfg.out)]
-    return cfg.out, sum(u["wall_s"] for u in units) / workers
+    return cfg.out, sum(u["wall_s"] for u in units) / scale.workers
 
 
 def perturbed_data(arm: str, data: Path, workers: int) -> tuple[list[Path], float]:
@@ -210,32 +176,21 @@ def perturbed_data(arm: str, data: Path, workers: int) -> tuple[list[Path], floa
     return folders, wall
 
 
-def dagger_rounds(arm: str, start: Path, data: Path, workers: int) -> tuple[Path, float]:
-    """The arm's DAgger rounds (``dagger`` fields) from the policy ``start``: the last round's
-    policy, and the rounds' cost [s] as recorded on disk (rollout units' wall shared among the
-    workers, plus each round's training time)."""
-    cfg = DaggerConfig(
-        policy=start, data=(data,), out=start / "dagger", workers=workers, **ARMS[arm]["dagger"]
-    )
-    policies = dagger(cfg)
-    return policies[-1], dagger_cost(policies, workers)
-
-
-def scored(run: Path, design: Morphology, mode: str, evals: EvalConfig) -> dict[str, Any]:
-    """``evaluate`` of ``run`` on ``design`` (reach) in ``mode`` with ``evals``' episodes, kept in
-    ``run/evals/`` for the checkpoint it scored."""
+def scored(run: Path, design: Morphology, mode: str, scale: X.Scale) -> dict[str, Any]:
+    """``evaluate`` of ``run`` on ``design`` (reach) in ``mode`` on the scale's held-out episodes,
+    kept in ``run/evals/`` for the checkpoint it scored."""
     key = (
         "human"
         if design == Morphology.human()
         else "_".join(f"{v:+.4f}" for v in design.to_array())
     )
-    config = dataclasses.replace(evals, mode=mode)
-    return cached_evaluation(run, design, "reach", config, key, EvalResult.to_dict)
+    config = scale.eval_config(mode)
+    return X.cached_evaluation(run, design, "reach", config, key, EvalResult.to_dict)
 
 
 def pooled(results: list[dict[str, Any]]) -> dict[str, Any]:
     """Success, Wilson interval and median final / smallest errors over several evaluations."""
-    wins = [s for r in results for s in r["successes"]]
+    rates = [{"success": r["success_rate"], "episodes": len(r["successes"])} for r in results]
     final = [f for r in results for f in r["final"]]
     smallest = [f for r in results for f in r["smallest"]]
 
@@ -243,10 +198,7 @@ def pooled(results: list[dict[str, Any]]) -> dict[str, Any]:
         values = [row[key] for row in rows if key in row]
         return float(np.median(values)) * scale if values else None
 
-    return {
-        "success": float(np.mean(wins)),
-        "ci95": list(wilson_interval(sum(wins), len(wins))),
-        "episodes": len(wins),
+    return X.pool(rates, per_row=False) | {
         "final_distance_mm": median(final, "goal_distance", 1000.0),
         "final_angle_deg": median(final, "goal_angle", 180.0 / np.pi),
         "smallest_distance_mm": median(smallest, "goal_distance", 1000.0),
@@ -255,53 +207,53 @@ def pooled(results: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def main(args: Args) -> dict[str, Any]:
-    scale = SCALES[args.scale]
+    scale = X.chosen_scale(SCALES[args.scale], args.eval_seed, args.workers, args.image_size)
     if args.designs is not None:
-        scale = dataclasses.replace(scale, designs=args.designs)
-    folder = args.scale
-    if args.image_size is not None and args.image_size != scale.image_size:
-        scale = dataclasses.replace(scale, image_size=args.image_size)
-        folder = f"{args.scale}-{args.image_size}px"
-    root = (args.runs or Path("runs/onboard_reach")) / folder
-    results = (args.runs / "results") if args.runs else Path("docs/results")
-    arms = list(args.arms) or (list(ARMS) if args.ablation else ["paper", scale.default_arm])
+        scale = dataclasses.replace(scale, extra_designs=args.designs)
+    native = scale.image_size == SCALES[args.scale].image_size  # else another run folder
+    folder = args.scale if native else f"{args.scale}-{scale.image_size}px"
+    root, results = X.run_folders(args.runs, NAME, folder)
+    default = DEFAULT_ARMS[args.scale]
+    arms = list(args.arms) or (list(ARMS) if args.ablation else ["paper", default])
     t0 = time.perf_counter()
-    designs = [Morphology.human(), *random_designs(scale.designs)]
-    evals = EvalConfig(
-        episodes=scale.eval_episodes,
-        seed=args.eval_seed,
-        workers=args.workers,
-        image_size=scale.image_size,
-    )
+    designs = [Morphology.human(), *X.random_designs(scale.extra_designs)]
+    demonstrations = scale.preset.collect.episodes
     rows, datasets = [], {}
     for arm in arms:
-        data, collect_s = arm_data(arm, root, scale, args.workers)
+        data, collect_s = arm_data(arm, root, scale)
         sources = [data]
         if "perturb" in ARMS[arm]:
-            extra, perturb_s = perturbed_data(arm, data, args.workers)
+            extra, perturb_s = perturbed_data(arm, data, scale.workers)
             sources, collect_s = [data, *extra], collect_s + perturb_s
         if tuple(sources) not in datasets:
-            datasets[tuple(sources)] = PrismDataset(sources, cache_images=scale.episodes <= 2000)
+            datasets[tuple(sources)] = PrismDataset(sources, cache_images=demonstrations <= 2000)
         for seed in args.seeds:
-            cfg = arm_config(arm, scale, seed, root / f"{arm}-s{seed}")
-            train_s = train_or_resume(
+            cfg = X.arm_config(ARMS[arm], scale, seed, root / f"{arm}-s{seed}")
+            train_s = X.train_or_resume(
                 cfg, functools.partial(datasets.get, tuple(sources)), "onboard reach"
             )
             policy = cfg.out
-            if "dagger" in ARMS[arm]:
-                policy, dagger_s = dagger_rounds(arm, cfg.out, data, args.workers)
+            if "dagger" in ARMS[arm]:  # the arm's rounds from its run
+                rounds = DaggerConfig(
+                    policy=cfg.out,
+                    data=(data,),
+                    out=cfg.out / "dagger",
+                    workers=scale.workers,
+                    **ARMS[arm]["dagger"],
+                )
+                policy, dagger_s = X.dagger_rounds(rounds)
                 train_s += dagger_s
             t_eval = time.perf_counter()
-            human = scored(policy, designs[0], "onboard", evals)
-            privileged = scored(policy, designs[0], "privileged", evals)
-            others = [scored(policy, d, "onboard", evals) for d in designs[1:]]
+            human = scored(policy, designs[0], "onboard", scale)
+            privileged = scored(policy, designs[0], "privileged", scale)
+            others = [scored(policy, d, "onboard", scale) for d in designs[1:]]
             records = [json.loads(x) for x in (policy / "metrics.jsonl").read_text().splitlines()]
             last = [r for r in records if "align_distance" in r][-1:]
             row = {
                 "arm": arm,
                 "seed": seed,
                 "config": ARMS[arm],
-                "demonstrations": scale.episodes,
+                "demonstrations": demonstrations,
                 "steps": cfg.steps,
                 "collect_min": collect_s / 60,
                 "train_min": train_s / 60,
@@ -322,17 +274,11 @@ def main(args: Args) -> dict[str, Any]:
                 f"privileged {row['privileged_human']['success']:.3f}",
                 flush=True,
             )
-    payload = {
-        "experiment": NAME,
-        "scale": dataclasses.asdict(scale) | {"name": args.scale},
-        "eval_seed": args.eval_seed,
-        "designs": [fmt_design(d) for d in designs],
-        "wall_min": (time.perf_counter() - t0) / 60,
-        "written": time.strftime("%Y-%m-%d %H:%M"),
-        "rows": rows,
-    }
+    sizes = {"designs": scale.extra_designs, "default_arm": default}
+    designed = [X.fmt_design(d) for d in designs]
+    payload = X.result_payload(NAME, scale, sizes, rows, t0, designs=designed)
     write(results, payload, args.name)
-    shown = scale.default_arm if scale.default_arm in arms else arms[0]
+    shown = default if default in arms else arms[0]
     first = next(r for r in rows if r["arm"] == shown)
     failed = [s for s, ok in zip(first["human_seeds"], first["human_successes"]) if not ok]
     if failed:  # the first failed held-out episode of the arm shown, as pictures
@@ -416,7 +362,7 @@ def write(results: Path, payload: dict[str, Any], name: str = NAME) -> None:
             f"| {_fmt(h['final_angle_deg'], 1)} | {_fmt(h['smallest_distance_mm'])} "
             f"| {_fmt(r['align_distance'], 2)} | {r['collect_min']:.1f} | {r['train_min']:.1f} |"
         )
-    write_table(results, name, payload, lines)
+    X.write_table(results, name, payload, lines)
     fig = Figure(figsize=(max(5.0, 1.2 * len(payload["rows"])), 3.4))
     ax = fig.subplots()
     labels = [f"{r['arm']}\ns{r['seed']}" for r in payload["rows"]]

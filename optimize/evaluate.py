@@ -18,7 +18,6 @@ import morphgym
 from morphgym.constants import MAX_EPISODE_STEPS
 from morphgym.morphology import MorphLike, Morphology
 from morphgym.workers import WorkerPool
-from optimize.app.flags import flag
 from optimize.errors import OptimizeError
 
 Mode = Literal["onboard", "privileged", "expert"]
@@ -262,29 +261,28 @@ class EvalConfig:
             None: the policy's.
 
     On a command line (``magic optimize --eval.workers 2``, :class:`optimize.search.SearchConfig`)
-    the last five are flags, each also under its own name (``--workers``, as before the search
-    nested them); mode, episodes and seed are the nesting config's to set (the search's
-    ``--objective``, ``--episodes`` and ``--seed``), so they are no flags.
+    the last five are flags; mode, episodes and seed are the nesting config's to set (the
+    search's ``--objective``, ``--episodes`` and ``--seed``), so they are no flags.
     """
 
     mode: tyro.conf.Suppress[Mode] = "onboard"
     episodes: tyro.conf.Suppress[int | None] = None
     seed: tyro.conf.Suppress[int] = 0
-    workers: Annotated[int, flag("evaluator workers per design", "workers")] = 1
+    workers: Annotated[int, tyro.conf.arg(help="evaluator workers per design")] = 1
     envs_per_worker: Annotated[
-        int, flag("envs stepped together per worker: the policy's batch", "envs_per_worker")
+        int, tyro.conf.arg(help="envs stepped together per worker: the policy's batch")
     ] = 8
     image_size: Annotated[
         int | None,
-        flag("onboard image side [px]; default: the policy's (150 for the expert)", "image_size"),
+        tyro.conf.arg(help="onboard image side [px]; default: the policy's (150 for the expert)"),
     ] = None
     backend: Annotated[
         Backend,
-        flag("evaluator workers: processes, or Ray tasks (RAY_ADDRESS or local)", "backend"),
+        tyro.conf.arg(help="evaluator workers: processes, or Ray tasks (RAY_ADDRESS or local)"),
     ] = "process"
     precision: Annotated[
         Precision,
-        flag("the policy's image convolutions; bfloat16 is faster on CPUs with it", "precision"),
+        tyro.conf.arg(help="the policy's image convolutions; bfloat16 is faster on CPUs with it"),
     ] = "float32"
     weights: tyro.conf.Suppress[Literal["auto", "raw", "ema"]] = "auto"
     chunk_execute: tyro.conf.Suppress[Literal["ensemble", "first"]] = "ensemble"

@@ -513,11 +513,17 @@ def _markdown(
     return "\n".join(lines) + "\n"
 
 
-def write_report(cfg: ReportConfig) -> Path:
-    """Writes the report folder; returns the path of ``report.md``."""
+def write_report(cfg: ReportConfig, search: SearchConfig | None = None) -> Path:
+    """Writes the report folder; returns the path of ``report.md``.
+
+    Args:
+        cfg: the report's config.
+        search: the config the search ran with (``magic run`` passes the one it ran); None: the
+            one the study stores, with ``cfg``'s overrides (``magic report``).
+    """
     t0 = time.perf_counter()
     study = load_study(cfg)
-    scfg = search_config(cfg, study)
+    scfg = search_config(cfg, study) if search is None else search
     human, top = collect_designs(cfg, scfg, study)
     best = top[0]
     cfg.out.mkdir(parents=True, exist_ok=True)

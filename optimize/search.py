@@ -31,7 +31,6 @@ from tqdm import tqdm
 
 from morphgym import DELTA_RANGES, LINKS, TASKS, Morphology
 from morphgym.workers import WorkerPool
-from optimize.app.flags import split_fields
 from optimize.errors import SearchError
 from optimize.evaluate import HELD_OUT_SEED, SCORES, EvalConfig, EvalResult, Score, evaluate
 from optimize.pruning import (
@@ -153,21 +152,24 @@ class SearchConfig:
     def from_stored(cls, stored: Mapping[str, Any], **fields: Any) -> SearchConfig:
         """The config a study keeps (:meth:`to_stored`) with ``fields`` replaced.
 
-        Reads both forms: ``eval`` nested, and the flat one of the studies searched before it
-        (``workers``, ``image_size``, ``envs_per_worker``, ``precision``, ``backend`` at the top;
-        issue 16), which load to the same config. A key of neither (another version's) is left
-        out; ``policy`` and ``out`` become paths.
+        Reads both forms: ``eval`` nested, and the flat one of studies before 2026-12-17 (the
+        evaluation settings at the top), which load to the same config. A key of neither (another
+        version's) is left out; ``policy`` and ``out`` become paths.
 
         Raises:
             SearchError: the fields make no valid config (an onboard objective without a policy, …).
             EvaluationError: the ``eval`` fields make no valid :class:`EvalConfig`.
         """
-        top = {f.name for f in dataclasses.fields(cls)} - {"eval"}
-        direct, nested, _ = split_fields({**stored, **fields}, top, {"eval": EvalConfig})
+        known = {f.name for f in dataclasses.fields(cls)} - {"eval"}
+        evaluation = {f.name for f in dataclasses.fields(EvalConfig)}
+        given = {**stored, **fields}
+        flat = {k: v for k, v in given.items() if k in evaluation - known}  # the older form
+        nested = {k: v for k, v in {**flat, **(given.get("eval") or {})}.items() if k in evaluation}
+        direct = {k: v for k, v in given.items() if k in known}
         for name in ("policy", "out"):
             if direct.get(name) is not None:
                 direct[name] = Path(direct[name])
-        return cls(**direct, eval=EvalConfig(**nested.get("eval", {})))
+        return cls(**direct, eval=EvalConfig(**nested))
 
 
 def make_sampler(name: str, seed: int) -> optuna.samplers.BaseSampler:

@@ -4,6 +4,14 @@ command line (:func:`parse_args`), which returns the scale it names.
 Each experiment works in ``runs/experiments/<scale>/`` (:attr:`Scale.root`) and writes its results to
 ``docs/results/`` (:attr:`Scale.results`); the base run and every other run start from ``magic run``'s
 preset of the scale's name.
+
+How a script gets its scale: experiments A–D (``examples/exp_{a,b,c,d}_*.py``) call
+:func:`parse_args`, which returns ``SCALES[--scale]`` with the command line's folders, PRISM and
+seeds. The onboard scripts (``examples/exp_onboard_reach.py``, ``exp_onboard_manip.py``) keep their
+own ``SCALES``, values of the same :class:`Scale` made from these with their own sizes
+(:meth:`Scale.resized`: an arm trains on ``preset.collect.episodes`` demonstrations a task for
+``preset.train.steps``), and :func:`~optimize.experiments.onboard.chosen_scale` applies their
+command line.
 """
 
 from __future__ import annotations
@@ -79,6 +87,11 @@ class Scale:
     # multitask_search_budget); None: the scale's. A larger budget resumes a finished search where
     # it stopped; the base run's search (A's and B's design) keeps the scale's budget
     search_budget: int | None = None
+    # RunConfig.updated fields over the preset, applied in order (resized): the onboard scripts'
+    # own demonstrations, steps, image side and workers; none at the scales of A-D
+    run: tuple[Mapping[str, Any], ...] = ()
+    # rollouts per task of a DAgger round (examples/exp_onboard_manip.py's *-dagger arms)
+    dagger_episodes: int = 128
 
     def __post_init__(self) -> None:
         if self.name not in PRESETS:
@@ -115,8 +128,17 @@ class Scale:
 
     @property
     def preset(self) -> RunConfig:
-        """``magic run``'s preset of this name with :attr:`prism`'s PRISM."""
-        return PRESETS[self.name].updated(**PRISM_CONFIGS[self.prism])
+        """``magic run``'s preset of this name with :attr:`prism`'s PRISM and :attr:`run`'s
+        fields."""
+        preset = PRESETS[self.name].updated(**PRISM_CONFIGS[self.prism])
+        for fields in self.run:
+            preset = preset.updated(**fields)
+        return preset
+
+    def resized(self, **fields: Any) -> Scale:
+        """This scale with ``fields`` (as :meth:`RunConfig.updated` takes them: ``collect={"episodes":
+        8}``) over its preset's, after those of :attr:`run`."""
+        return dataclasses.replace(self, run=(*self.run, fields))
 
     @property
     def base(self) -> RunConfig:
@@ -125,7 +147,7 @@ class Scale:
         episodes = self.reach_search_episodes
         return preset.updated(
             out=self.root / "base",
-            collect={"tasks": ("reach",)},
+            tasks=("reach",),
             search={
                 "task": "reach",
                 "episodes": preset.search.episodes if episodes is None else episodes,

@@ -79,7 +79,6 @@ def search_designs(
     """A search with ``policy`` (resumed if ``out`` holds one), run as the base run's search but for
     ``task``, ``objective``, ``budget``, ``episodes``, ``score`` and any other search
     ``settings`` (``top_k=3``, ``pruner="none"``); returns its ``best.json``."""
-    from optimize.app.pipeline import search_config
     from optimize.search import search
 
     best = out / "best.json"
@@ -96,7 +95,7 @@ def search_designs(
         "score": score,
         **settings,
     }
-    return search(search_config(scale.base.updated(search=changed), policy, out))
+    return search(scale.base.updated(search=changed).search_config(policy, out))
 
 
 def best_design(best: dict[str, Any]) -> Morphology:

@@ -6,7 +6,7 @@ learning curve needs to reach a rate.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -72,19 +72,20 @@ def search_history(out: Path) -> dict[str, Any]:
     }
 
 
-def pool(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Rate summaries (:func:`rate_summary`) of several policies as one: see
-    :func:`pooled_success`."""
+def pool(rows: Sequence[Mapping[str, Any]], per_row: bool = True) -> dict[str, Any]:
+    """Several evaluations' rates (each row's ``success`` of its ``episodes``: a
+    :func:`rate_summary`) as one: the rate of all their successes over all their episodes
+    (``success``), the 95 % Wilson interval of that count (``ci95``) and the episodes; with
+    ``per_row`` also the mean of the rows' timed rates (``timed``) and each row's rate
+    (``per_seed``: :func:`pooled_success` pools one policy per training seed)."""
     wins = sum(round(r["success"] * r["episodes"]) for r in rows)
     n = sum(r["episodes"] for r in rows)
     lo, hi = wilson_interval(wins, n)
-    return {
-        "success": wins / n if n else 0.0,
-        "ci95": [lo, hi],
-        "episodes": n,
-        "timed": float(np.mean([r.get("timed", float("nan")) for r in rows])),
-        "per_seed": [r["success"] for r in rows],
-    }
+    pooled: dict[str, Any] = {"success": wins / n if n else 0.0, "ci95": [lo, hi], "episodes": n}
+    if per_row:
+        pooled["timed"] = float(np.mean([r.get("timed", float("nan")) for r in rows]))
+        pooled["per_seed"] = [r["success"] for r in rows]
+    return pooled
 
 
 def separated(a: dict[str, Any], b: dict[str, Any]) -> bool:

@@ -92,8 +92,10 @@ def test_rerun_resumes_and_settings_must_match(reach_data, tmp_path):
 def test_bad_input_is_refused(reach_data, tmp_path):
     with pytest.raises(EnvConfigError, match="joints"):
         PerturbConfig(data=reach_data, out=tmp_path / "p", joints=0.0)
-    with pytest.raises(EnvConfigError, match="frames"):
-        PerturbConfig(data=reach_data, out=tmp_path / "p", frames=0)
+    with pytest.raises(EnvConfigError, match="frames must be >= 0"):
+        PerturbConfig(data=reach_data, out=tmp_path / "p", frames=-1)
+    with pytest.raises(EnvConfigError, match="frames must be >= 1 to perturb, got 0"):
+        perturb(PerturbConfig(data=reach_data, out=tmp_path / "p", frames=0))
     with pytest.raises(EnvConfigError, match="source folder"):
         PerturbConfig(data=reach_data, out=reach_data)
     with pytest.raises(EnvConfigError, match="collect a dataset first"):

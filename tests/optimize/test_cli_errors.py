@@ -24,7 +24,7 @@ def test_study_whose_trials_all_fail_exits_nonzero(tmp_path, capsys):
     """A policy folder without a checkpoint fails every trial: exit 2 with the first error."""
     policy = tmp_path / "policy"
     policy.mkdir()
-    args = ["--policy", str(policy), "--budget", "2", "--episodes", "1", "--image-size", "24"]
+    args = ["--policy", str(policy), "--budget", "2", "--episodes", "1", "--eval.image-size", "24"]
     assert optimize_main([*args, "--top-k", "1", "--out", str(tmp_path / "search")]) == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.startswith("magic optimize: error: all 2 trial(s) of study 'magic' failed; ")
@@ -43,30 +43,31 @@ def test_storage_in_a_missing_folder_is_one_line(tmp_path, capsys):
 
 
 def test_run_prints_a_stage_error_as_one_line(tmp_path, capsys):
-    """magic run with a bad --morph exits 2 with the collection's message, no traceback."""
-    assert run_main(["--out", str(tmp_path), "--morph", "bogus"]) == 2
-    assert capsys.readouterr().err.strip() == (
-        "magic run: error: --morph 'bogus' is not 'random', 'human' or JSON "
-        "(a list of 7 deltas or a dict)"
-    )
+    """magic run whose collection fails exits 2 with the collection's message, no traceback."""
+    args = ["--collect.max-attempts", "1", "--collect.unit-size", "1", "--collect.workers", "1"]
+    assert run_main(["--out", str(tmp_path), *args, "--collect.image-size", "16"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]  # after the progress bar
+    assert err == "magic run: error: collect reach ended with 1 episodes"
 
 
 def test_run_prints_a_config_error_as_one_line(tmp_path, capsys):
     """A bad --config is a RunError (an OptimizeError) that magic run prints as one line with
     status 2; a bad field is tyro's parse error, also status 2; the library raises, never exits."""
-    from optimize.app.config import CollectSettings
-    from optimize.app.pipeline import RunError
+    from optimize.app.config import RunConfig, RunError
     from optimize.errors import OptimizeError
 
     assert run_main(["--config", str(tmp_path / "nope.json")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("magic run: error: --config ") and "nope.json" in err
     with pytest.raises(SystemExit) as parsed:  # a bad field: tyro's parse error, status 2
-        run_main(["--out", str(tmp_path), "--perturb-frames", "-1"])
+        run_main(["--out", str(tmp_path), "--perturb.frames", "-1"])
     assert parsed.value.code == 2
-    assert "perturb_frames must be >= 0, got -1" in capsys.readouterr().err
-    with pytest.raises(OptimizeError, match="non-empty subset"):
-        CollectSettings(tasks=())
-    with pytest.raises(RunError, match=r"perturb_tasks \['lift'\] must be a subset"):
-        CollectSettings(perturb_tasks=("lift",))
+    assert "frames must be >= 0 and workers >= 1, got frames=-1" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # a stage's bad value: the stage's own message
+        run_main(["--out", str(tmp_path), "--collect.morph", "bogus"])
+    assert "--morph 'bogus' is not 'random', 'human' or JSON" in capsys.readouterr().err
+    with pytest.raises(OptimizeError, match="tasks non-empty"):
+        RunConfig(tasks=())
+    with pytest.raises(RunError, match=r"perturb_tasks \['lift'\] must be"):
+        RunConfig(perturb_tasks=("lift",))
     assert issubclass(RunError, OptimizeError)

@@ -160,53 +160,104 @@ def test_onboard_manipulation_experiment_writes_its_results(tmp_path):
     assert (tmp_path / "results" / "select_select.png").stat().st_size > 1000
 
 
-def _load_manip():
+def _load(script):
+    """``examples/exp_onboard_<script>.py`` as the module ``exp_<script>``."""
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("exp_manip", EXAMPLES / "exp_onboard_manip.py")
+    path = EXAMPLES / f"exp_onboard_{script}.py"
+    spec = importlib.util.spec_from_file_location(f"exp_{script}", path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
-    sys.modules["exp_manip"] = module  # its dataclasses look their module up
+    sys.modules[f"exp_{script}"] = module  # its dataclasses look their module up
     spec.loader.exec_module(module)
     return module
 
 
+def _config(module, arm, scale):
+    """The PRISM run of the script's ``arm`` at ``scale`` (seed 0)."""
+    from optimize.experiments import arm_config
+
+    return arm_config(module.ARMS[arm], scale, 0, Path("x"))
+
+
+#: Each onboard script's sizes at each scale: demonstrations a task, steps, batch, image side,
+#: evaluation episodes and the script's own (random designs and default arm; DAgger rollouts), as
+#: their own scale classes had them before they were values of optimize.experiments.Scale.
+ONBOARD_SIZES = {
+    "reach": {
+        "tiny": (8, 20, 16, 32, 2, 1, "perturb-32-target"),
+        "quick": (1000, 4000, 64, 64, 64, 8, "perturb-32-target"),
+        "small": (5000, 10000, 64, 64, 64, 8, "perturb-32-target-3x"),
+    },
+    "manip": {
+        "tiny": (3, 20, 16, 32, 2, 2),
+        "small": (300, 6000, 64, 64, 64, 128),
+        "medium": (1000, 12_000, 64, 64, 128, 128),
+    },
+}
+
+
+@pytest.mark.parametrize("script", sorted(ONBOARD_SIZES))
+def test_onboard_scales_keep_their_sizes(script):
+    """The onboard scripts' scales have the sizes their own scale classes had."""
+    from optimize.experiments import chosen_scale
+
+    module = _load(script)
+    assert sorted(module.SCALES) == sorted(ONBOARD_SIZES[script])
+    for name, numbers in ONBOARD_SIZES[script].items():
+        scale = chosen_scale(module.SCALES[name], 1_000_000, 2)
+        preset = scale.preset
+        sizes = (
+            preset.collect.episodes,
+            preset.train.steps,
+            preset.train.batch_size,
+            scale.image_size,
+            scale.eval_episodes,
+        )
+        if script == "reach":
+            sizes += (scale.extra_designs, module.DEFAULT_ARMS[name])
+        else:
+            sizes += (scale.dagger_episodes,)
+        assert sizes == numbers, name
+
+
 def test_manipulation_image_size_is_checked():
     """A bad --image-size names the value and the range."""
-    module = _load_manip()
+    module = _load("manip")
     with pytest.raises(ValueError, match=r"--image-size 8 must lie in 16 … 512"):
         module.Args(image_size=8)
 
 
 def test_manipulation_arms_and_scales():
     """The encoder arms train the default arm with another encoder R; medium is experiment D's."""
-    module = _load_manip()
+    module = _load("manip")
     from optimize.experiments import SCALES
 
     scale = module.SCALES["medium"]
-    assert (scale.episodes, scale.steps) == (1000, SCALES["medium"].multitask_steps)
-    base = module.arm_config(module.DEFAULT_ARM, scale, 0, Path("x"))
-    keypoint = module.arm_config("perturb-all-target-3x-keypoint", scale, 0, Path("x"))
-    coord = module.arm_config("perturb-all-target-3x-coord", scale, 0, Path("x"))
+    steps = scale.preset.train.steps
+    assert (scale.preset.collect.episodes, steps) == (1000, SCALES["medium"].multitask_steps)
+    base = _config(module, module.DEFAULT_ARM, scale)
+    keypoint = _config(module, "perturb-all-target-3x-keypoint", scale)
+    coord = _config(module, "perturb-all-target-3x-coord", scale)
     assert (base.model.image_encoder, keypoint.model.image_encoder) == ("small", "keypoint")
     assert coord.model.coord_channels and not base.model.coord_channels
-    film = module.arm_config("perturb-all-target-3x-film", scale, 0, Path("x"))
+    film = _config(module, "perturb-all-target-3x-film", scale)
     assert film.model.task_film and not base.model.task_film and film.steps == base.steps
-    shift = module.arm_config("perturb-all-target-3x-shift", scale, 0, Path("x"))
+    shift = _config(module, "perturb-all-target-3x-shift", scale)
     assert (shift.augment.shift, base.augment.shift) == (4, 0) and shift.steps == base.steps
     assert shift.augment.prob == base.augment.prob  # the paper's occlusion stays on
-    joints = module.arm_config("perturb-all-target-3x-joints", scale, 0, Path("x"))
+    joints = _config(module, "perturb-all-target-3x-joints", scale)
     assert (joints.model.onboard_state, base.model.onboard_state) == (("joints",), ())
-    ema = module.arm_config("perturb-all-target-3x-ema", scale, 0, Path("x"))
+    ema = _config(module, "perturb-all-target-3x-ema", scale)
     assert (ema.ema_decay, base.ema_decay) == (0.999, 0.0) and ema.steps == base.steps
-    cosine = module.arm_config("perturb-all-target-3x-cosine", scale, 0, Path("x"))
+    cosine = _config(module, "perturb-all-target-3x-cosine", scale)
     assert (cosine.lr_schedule, base.lr_schedule) == ("cosine", "constant")
     assert cosine.steps == base.steps and cosine.ema_decay == 0.0
-    wd = module.arm_config("perturb-all-target-3x-wd", scale, 0, Path("x"))
+    wd = _config(module, "perturb-all-target-3x-wd", scale)
     assert (wd.weight_decay, base.weight_decay) == (0.1, 0.0) and wd.steps == base.steps
-    straight = module.arm_config("perturb-all-target-4x-ema", scale, 0, Path("x"))
-    assert straight.steps == 4 * scale.steps and straight.ema_decay == 0.999
-    assert keypoint.steps == base.steps == 3 * scale.steps
+    straight = _config(module, "perturb-all-target-4x-ema", scale)
+    assert straight.steps == 4 * steps and straight.ema_decay == 0.999
+    assert keypoint.steps == base.steps == 3 * steps
     same = ("perturb_frames", "perturb_tasks", "perturb_labels")  # what chooses the data
     for arm in (
         "perturb-all-target-3x-keypoint",
@@ -227,15 +278,15 @@ def test_manipulation_arms_and_scales():
         k: v for k, v in module.ARMS[module.DEFAULT_ARM].items() if k != "perturb_frames"
     }
     assert (more["perturb_frames"], module.ARMS[module.DEFAULT_ARM]["perturb_frames"]) == (96, 32)
-    assert module.arm_config("perturb96-all-target-3x", scale, 0, Path("x")) == base
+    assert _config(module, "perturb96-all-target-3x", scale) == base
 
 
 def test_manipulation_chunk_arm_is_the_default_arm_with_chunks():
     """`perturb-all-target-3x-chunk8`: the default arm's data and training, a head of 8 actions."""
-    module = _load_manip()
+    module = _load("manip")
     scale = module.SCALES["medium"]
-    base = module.arm_config(module.DEFAULT_ARM, scale, 0, Path("x"))
-    chunk = module.arm_config("perturb-all-target-3x-chunk8", scale, 0, Path("x"))
+    base = _config(module, module.DEFAULT_ARM, scale)
+    chunk = _config(module, "perturb-all-target-3x-chunk8", scale)
     assert (chunk.model.action_chunk, base.model.action_chunk) == (8, 1)
     assert chunk == dataclasses.replace(base, model=dataclasses.replace(base.model, action_chunk=8))
     fields = module.ARMS["perturb-all-target-3x-chunk8"]
@@ -245,11 +296,11 @@ def test_manipulation_chunk_arm_is_the_default_arm_with_chunks():
 def test_manipulation_select_arm_is_the_default_arm_with_snapshots():
     """`perturb-all-target-3x-select`: the default arm's training, six kept steps; its validation
     seeds must stay apart from the test seeds."""
-    module = _load_manip()
+    module = _load("manip")
     scale = module.SCALES["small"]
-    base = module.arm_config(module.DEFAULT_ARM, scale, 0, Path("x"))
-    select = module.arm_config("perturb-all-target-3x-select", scale, 0, Path("x"))
-    assert (select.snapshot_every, base.snapshot_every) == (3 * scale.steps // 6, 0)
+    base = _config(module, module.DEFAULT_ARM, scale)
+    select = _config(module, "perturb-all-target-3x-select", scale)
+    assert (select.snapshot_every, base.snapshot_every) == (3 * scale.preset.train.steps // 6, 0)
     assert select == dataclasses.replace(base, snapshot_every=select.snapshot_every)
     with pytest.raises(ValueError, match=r"--select-seed 1000500 lies within 10⁶ of"):
         module.Args(select_seed=1_000_500)
@@ -258,7 +309,7 @@ def test_manipulation_select_arm_is_the_default_arm_with_snapshots():
 def test_chosen_rows_take_the_most_validation_wins():
     """`best` takes one step for every task by its pooled wins over pick, place and close;
     `per-task` each task's own; ties go to the later step. The row keeps what it chose from."""
-    module = _load_manip()
+    module = _load("manip")
     wins = {  # reach, pick, place, close wins of three kept steps (of 4 episodes each)
         "s0/step-000010": (4, 0, 3, 1),
         "s0/step-000020": (1, 2, 0, 2),
@@ -293,10 +344,10 @@ def test_chosen_rows_take_the_most_validation_wins():
 def test_manipulation_coord_ema_arms_combine_two_levers():
     """`perturb-all-target-3x-coord-ema` is the coordinate arm with the average; its -finetune
     arm continues it for the scale's steps, as the restart with the average does the -ema arm."""
-    module = _load_manip()
+    module = _load("manip")
     scale = module.SCALES["small"]
-    coord = module.arm_config("perturb-all-target-3x-coord", scale, 0, Path("x"))
-    both = module.arm_config("perturb-all-target-3x-coord-ema", scale, 0, Path("x"))
+    coord = _config(module, "perturb-all-target-3x-coord", scale)
+    both = _config(module, "perturb-all-target-3x-coord-ema", scale)
     assert both == dataclasses.replace(coord, ema_decay=0.999)
     fields = module.ARMS["perturb-all-target-3x-coord-ema-finetune"]
     assert fields["start"] == "perturb-all-target-3x-coord-ema" and "dagger" not in fields

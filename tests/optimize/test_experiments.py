@@ -12,6 +12,7 @@ from typing import get_args
 
 import pytest
 
+import optimize
 from morphgym import Morphology
 from optimize import experiments as X
 
@@ -52,6 +53,7 @@ def test_pooled_rates_count_every_seeds_episodes():
     assert pooled["success"] == 3 / 8 and pooled["episodes"] == 8
     assert pooled["ci95"] == list(wilson_interval(3, 8)) and pooled["per_seed"] == [0.25, 0.5]
     assert pooled["timed"] == pytest.approx(0.3)
+    assert X.pool(rows, per_row=False) == {k: pooled[k] for k in ("success", "ci95", "episodes")}
     low, high = (
         X.pool([{"success": 0.1, "episodes": 100}]),
         X.pool([{"success": 0.3, "episodes": 100}]),
@@ -210,13 +212,13 @@ def test_base_run_is_the_preset_on_reach(name):
 
     base = X.SCALES[name].base
     collect, train, search = base.collect, base.train, base.search
-    assert (collect.tasks, search.task, search.parallel) == (("reach",), "reach", collect.workers)
+    assert (base.tasks, search.task, search.parallel) == (("reach",), "reach", collect.workers)
     assert (
         collect.episodes,
         train.steps,
         train.batch_size,
         collect.image_size,
-        train.image_encoder,
+        train.model.image_encoder,
         collect.workers,
         search.budget,
         search.episodes,
@@ -233,11 +235,11 @@ def test_the_papers_prism_is_one_flag_away(tmp_path):
     assert tiny == dataclasses.replace(X.SCALES["tiny"], runs=tmp_path) and tiny.prism == "project"
     cfg = tiny.base
     assert cfg.out == tmp_path / "tiny" / "base"
-    assert (cfg.train.rotation_action, cfg.collect.perturb_frames) == ("target", 32)
+    assert (cfg.train.rotation_action, cfg.perturb.frames) == ("target", 32)
     assert tiny.root == tmp_path / "tiny"
     paper = X.parse_args(None, ["--scale", "tiny", "--prism", "paper"])
     cfg = paper.base.updated(train={"steps": 7})
-    assert (cfg.train.rotation_action, cfg.collect.perturb_frames, cfg.train.steps) == (
+    assert (cfg.train.rotation_action, cfg.perturb.frames, cfg.train.steps) == (
         "delta",
         0,
         7,
@@ -272,11 +274,11 @@ def test_the_final_evaluations_episodes_are_an_option():
     the value named."""
     default = X.parse_args(None, ["--scale", "tiny"])
     assert default.eval_config("onboard").seed == X.FRESH_SEED == default.eval_seed
-    assert X.FRESH_SEED == X.HELD_OUT_SEED + 1_000_000
+    assert X.FRESH_SEED == optimize.HELD_OUT_SEED + 1_000_000
     searched = X.parse_args(None, ["--scale", "tiny", "--eval-seed", "1000000"])
-    assert searched.eval_config("privileged").seed == X.HELD_OUT_SEED
+    assert searched.eval_config("privileged").seed == optimize.HELD_OUT_SEED
     assert searched.eval_config("privileged").episodes == default.eval_episodes
-    with pytest.raises(X.OptimizeError, match=r"eval_seed must be >= 1000000.*got 999"):
+    with pytest.raises(optimize.OptimizeError, match=r"eval_seed must be >= 1000000.*got 999"):
         dataclasses.replace(default, eval_seed=999)
 
 
@@ -292,10 +294,99 @@ def test_the_experiments_own_search_budget_is_an_option():
     longer = X.parse_args(None, ["--scale", "small", "--search-budget", "200"])
     assert (longer.timed_search_budget, longer.multitask_search_budget) == (200, 200)
     assert longer.base.search.budget == 60  # the base run's search is A's and B's: unchanged
-    with pytest.raises(X.OptimizeError, match=r"search_budget must be >= 1 design.*got 0"):
+    with pytest.raises(optimize.OptimizeError, match=r"search_budget must be >= 1 design.*got 0"):
         dataclasses.replace(small, search_budget=0)
-    with pytest.raises(X.OptimizeError, match=r"timed_budget must be >= 1 design.*got -3"):
+    with pytest.raises(optimize.OptimizeError, match=r"timed_budget must be >= 1 design.*got -3"):
         dataclasses.replace(small, timed_budget=-3)
+
+
+def test_a_scale_resized_changes_its_preset_only(tmp_path):
+    """``Scale.resized`` lays fields over the preset in order; the onboard scripts' command line
+    (``chosen_scale``) sets the evaluation seed, the workers and the image side on top."""
+    tiny = X.SCALES["tiny"]
+    assert tiny.run == () and tiny.preset.collect.episodes == 16
+    resized = tiny.resized(collect={"episodes": 8}, train={"steps": 20})
+    resized = resized.resized(collect={"episodes": 9})
+    assert (resized.preset.collect.episodes, resized.preset.train.steps) == (9, 20)
+    assert resized.preset.collect.image_size == tiny.preset.collect.image_size == 32
+    chosen = X.chosen_scale(resized, 1_000_007, 1, image_size=24)
+    assert (chosen.image_size, chosen.workers, chosen.preset.collect.episodes) == (24, 1, 9)
+    config = chosen.eval_config("privileged")
+    assert (config.mode, config.seed, config.workers, config.image_size) == (
+        "privileged",
+        1_000_007,
+        1,
+        24,
+    )
+    assert X.chosen_scale(tiny, 1_000_000, 2).image_size == 32
+    with pytest.raises(optimize.OptimizeError, match="eval_seed must be >= 1000000"):
+        X.chosen_scale(tiny, 5, 2)
+    assert X.run_folders(None, "onboard_reach", "tiny") == (
+        Path("runs/onboard_reach/tiny"),
+        Path("docs/results"),
+    )
+    assert X.run_folders(tmp_path, "onboard_reach", "tiny-24px") == (
+        tmp_path / "tiny-24px",
+        tmp_path / "results",
+    )
+
+
+def test_an_arms_config_is_the_papers_prism_with_its_fields():
+    """``arm_config``: the scale's steps times the arm's factor (or its own steps), its batch, the
+    arm's PRISM fields over PRISMConfig's defaults, snapshots along the steps; the data keys are
+    not the training's and an unknown key is an error."""
+    from prism import PRISMConfig
+
+    scale = X.SCALES["tiny"].resized(train={"steps": 20})
+    out = Path("x")
+    plain = X.arm_config({}, scale, 3, out)
+    assert plain == PRISMConfig(
+        out=out, steps=20, batch_size=16, seed=3, progress=False, resume=True
+    )
+    arm = {
+        "rotation_action": "target",
+        "perturb_frames": 32,
+        "perturb_tasks": ("reach",),
+        "collect": {"noise_xyz": 0.005},
+        "dagger": {"rounds": 1},
+        "steps_factor": 3,
+        "snapshots": 6,
+        "model": {"coord_channels": True},
+        "augment": {"shift": 4},
+    }
+    cfg = X.arm_config(arm, scale, 0, out)
+    assert (cfg.steps, cfg.snapshot_every, cfg.rotation_action) == (60, 10, "target")
+    assert cfg.model.coord_channels and cfg.augment.shift == 4
+    assert cfg.augment.prob == plain.augment.prob  # the other augment fields stay the paper's
+    assert X.arm_config({"steps": 7, "hold_weight": 0.3}, scale, 0, out).steps == 7
+    with pytest.raises(TypeError, match="perturb_frame"):
+        X.arm_config({"perturb_frame": 32}, scale, 0, out)
+
+
+def test_an_onboard_result_records_its_scale():
+    """``result_payload``: the scale's preset sizes, evaluation episodes and the script's own,
+    then the evaluation seed, the script's keys, the wall and the rows."""
+    scale = X.chosen_scale(X.SCALES["tiny"].resized(collect={"episodes": 8}), 1_000_007, 2)
+    payload = X.result_payload("onboard_x", scale, {"designs": 1}, [{"arm": "paper"}], 0.0, a=1)
+    assert list(payload) == [
+        "experiment",
+        "scale",
+        "eval_seed",
+        "a",
+        "wall_min",
+        "written",
+        "rows",
+    ]
+    assert payload["scale"] == {
+        "episodes": 8,
+        "steps": 30,
+        "batch_size": 16,
+        "image_size": 32,
+        "eval_episodes": 4,
+        "designs": 1,
+        "name": "tiny",
+    }
+    assert (payload["eval_seed"], payload["rows"]) == (1_000_007, [{"arm": "paper"}])
 
 
 @pytest.mark.slow

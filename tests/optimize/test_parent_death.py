@@ -86,7 +86,7 @@ def test_killed_collect_leaves_no_worker(tmp_path):
 
 
 def test_killed_optimize_leaves_no_nested_worker(tmp_path):
-    """``magic optimize --parallel 2 --workers 2`` killed: the design workers and the evaluation
+    """``magic optimize --parallel 2 --eval.workers 2`` killed: the design workers and the evaluation
     workers each of them started exit (the exit cascades)."""
     command = (
         "optimize --objective expert --budget 50 --parallel 2 --eval.workers 2 "

@@ -12,14 +12,16 @@ import pytest
 import tyro
 
 from morphgym import LINKS
-from optimize.app.config import CollectSettings, SearchSettings, TrainSettings
-from optimize.app.pipeline import PRESETS, RunConfig, RunError, _split_config, run
+from optimize.app.config import RUN_OWNED, RunConfig, RunError
+from optimize.app.pipeline import _split_config, run
+from optimize.app.presets import PRESETS
 from optimize.search import study_storage
 
-TINY = RunConfig(
-    collect=CollectSettings(episodes=2, perturb_frames=2, image_size=24, workers=1),
-    train=TrainSettings(steps=3, batch_size=8, device="cpu"),
-    search=SearchSettings(budget=2, parallel=1, episodes=1, top_k=1, top_k_episodes=1),
+TINY = RunConfig().updated(
+    collect={"episodes": 2, "image_size": 24, "workers": 1},
+    perturb={"frames": 2},
+    train={"steps": 3, "batch_size": 8, "device": "cpu"},
+    search={"budget": 2, "parallel": 1, "episodes": 1, "top_k": 1, "top_k_episodes": 1},
 )
 
 
@@ -127,147 +129,109 @@ def test_presets_and_config_files(tmp_path):
     assert _split_config([])[0] == PRESETS["quick"]
     paper, rest = _split_config(["--config", "paper", "--search.budget", "5"])
     assert paper.search.budget == 1000 and paper.search.parallel == 50
-    assert paper.collect.image_size == 150
-    for name in (
-        "tiny",
-        "quick",
-        "small",
-        "medium",
-        "paper",
-    ):  # the project's PRISM, beyond the paper
+    assert paper.collect.image_size == 150 and paper.train.model.image_encoder == "wide"
+    for name in ("tiny", "quick", "small", "medium", "paper"):  # the project's PRISM
         preset = PRESETS[name]
-        assert (preset.train.rotation_action, preset.collect.perturb_frames) == ("target", 32)
+        assert (preset.train.rotation_action, preset.perturb.frames) == ("target", 32)
     faithful, _ = _split_config(["--config", "paper-faithful"])  # the paper's PRISM, its scale
-    assert (faithful.train.rotation_action, faithful.collect.perturb_frames) == ("delta", 0)
-    assert (
-        faithful.updated(
-            out=paper.out, train={"rotation_action": "target"}, collect={"perturb_frames": 32}
-        )
-        == paper
+    assert (faithful.train.rotation_action, faithful.perturb.frames) == ("delta", 0)
+    restored = faithful.updated(
+        out=paper.out, train={"rotation_action": "target"}, perturb={"frames": 32}
     )
+    assert restored == paper
     assert rest == ["--search.budget", "5"]
     path = tmp_path / "cfg.json"
-    path.write_text(json.dumps({"budget": 7, "tasks": ["pick"]}))
+    path.write_text(json.dumps({"search": {"budget": 7}, "tasks": ["pick"]}))
     cfg, _ = _split_config([f"--config={path}"])
-    assert cfg.search.budget == 7 and cfg.collect.tasks == ("pick",)
-    path.write_text(json.dumps({"budgett": 7}))
-    with pytest.raises(RunError, match=r"unknown fields \['budgett'\] in "):
+    assert cfg.search.budget == 7 and cfg.tasks == ("pick",)
+    path.write_text(json.dumps({"budget": 7}))
+    with pytest.raises(RunError, match=r"unknown fields \['budget'\] in "):
         _split_config(["--config", str(path)])
-    with pytest.raises(ValueError, match="non-empty subset"):
-        CollectSettings(tasks=("fly",))
+    with pytest.raises(RunError, match=r"tasks \['fly'\].*subsets of"):
+        RunConfig(tasks=("fly",))
 
 
-def test_nested_and_flat_config_files_are_the_same_run(tmp_path):
-    """A JSON file may nest the fields as RunConfig does or use their flat names of before; an
+def test_config_file_nests_as_the_run_config(tmp_path):
+    """A JSON file nests its fields as RunConfig holds the stage configs, to any depth; an
     unknown nested name is an error that names it."""
-    nested, flat = tmp_path / "nested.json", tmp_path / "flat.json"
+    nested = tmp_path / "nested.json"
     nested.write_text(
-        json.dumps(
-            {
-                "out": "runs/x",
-                "collect": {"tasks": ["reach", "pick"], "perturb_tasks": ["pick"]},
-                "train": {"steps": 9},
-                "search": {"task": "all", "episodes": 3},
-            }
-        )
-    )
-    flat.write_text(
         json.dumps(
             {
                 "out": "runs/x",
                 "tasks": ["reach", "pick"],
                 "perturb_tasks": ["pick"],
-                "train_steps": 9,
-                "search_task": "all",
-                "search_episodes": 3,
+                "train": {"steps": 9, "model": {"image_encoder": "wide"}},
+                "search": {"task": "all", "episodes": 3, "eval": {"workers": 3}},
             }
         )
     )
     cfg = _split_config(["--config", str(nested)])[0]
-    assert cfg == _split_config(["--config", str(flat)])[0]
-    assert cfg == PRESETS["quick"].updated(
-        out=Path("runs/x"),
-        collect={"tasks": ("reach", "pick"), "perturb_tasks": ("pick",)},
-        train={"steps": 9},
-        search={"task": "all", "episodes": 3},
+    assert (cfg.out, cfg.tasks, cfg.perturbed_tasks()) == (
+        Path("runs/x"),
+        ("reach", "pick"),
+        ["pick"],
     )
-    nested.write_text(json.dumps({"search": {"budgett": 7}}))
-    with pytest.raises(RunError, match=r"unknown fields \['search.budgett'\] in "):
+    assert (cfg.train.steps, cfg.train.model.image_encoder, cfg.search.eval.workers) == (
+        9,
+        "wide",
+        3,
+    )
+    nested.write_text(json.dumps({"search": {"eval": {"workerz": 3}}}))
+    with pytest.raises(RunError, match=r"unknown fields \['search.eval.workerz'\] in "):
         _split_config(["--config", str(nested)])
 
 
 def test_run_json_config_reads_back_as_a_config_file(tmp_path):
-    """The resolved config run.json keeps (nested) is a config file of the same run."""
+    """The config run.json keeps (nested) is a config file of the same run."""
     cfg = PRESETS["paper-faithful"]
     path = tmp_path / "cfg.json"
     path.write_text(json.dumps(dataclasses.asdict(cfg), default=str))
     assert _split_config(["--config", str(path)])[0] == cfg
 
 
-#: Each flat flag of before the nesting and its nested spelling, with a value that differs from the
-#: quick preset's.
-FLAT_AND_NESTED = [
-    ("--tasks", "--collect.tasks", ["reach", "pick"]),
-    ("--episodes", "--collect.episodes", ["7"]),
-    ("--morph", "--collect.morph", ["human"]),
-    ("--perturb-frames", "--collect.perturb-frames", ["0"]),
-    ("--perturb-tasks", "--collect.perturb-tasks", ["pick"]),
-    ("--image-size", "--collect.image-size", ["32"]),
-    ("--workers", "--collect.workers", ["1"]),
-    ("--backend", "--collect.backend", ["ray"]),
-    ("--ray-address", "--collect.ray-address", ["auto"]),
-    ("--train-steps", "--train.steps", ["8000"]),
-    ("--batch-size", "--train.batch-size", ["16"]),
-    ("--image-encoder", "--train.image-encoder", ["wide"]),
-    ("--device", "--train.device", ["cpu"]),
-    ("--rotation-action", "--train.rotation-action", ["delta"]),
-    ("--search-task", "--search.task", ["all"]),
-    ("--objective", "--search.objective", ["privileged"]),
-    ("--sampler", "--search.sampler", ["random"]),
-    ("--budget", "--search.budget", ["30"]),
-    ("--parallel", "--search.parallel", ["1"]),
-    ("--search-episodes", "--search.episodes", ["5"]),
-    ("--top-k", "--search.top-k", ["1"]),
-    ("--top-k-episodes", "--search.top-k-episodes", ["8"]),
-    ("--storage", "--search.storage", ["sqlite:///x.db"]),
-]
+@pytest.mark.parametrize(
+    ("flag", "value", "field"),
+    [
+        ("--collect.max-attempts", "5", ("collect", "max_attempts")),
+        ("--collect.noise-xyz", "0.01", ("collect", "noise_xyz")),
+        ("--perturb.labels", "next", ("perturb", "labels")),
+        ("--train.lr", "0.001", ("train", "lr")),
+        ("--train.model.image-encoder", "keypoint", ("train", "model", "image_encoder")),
+        ("--train.augment.prob", "0.25", ("train", "augment", "prob")),
+        ("--search.sampler", "random", ("search", "sampler")),
+        ("--search.eval.precision", "bfloat16", ("search", "eval", "precision")),
+        ("--report.video-steps", "7", ("report", "video_steps")),
+    ],
+)
+def test_every_stage_option_is_a_run_flag(flag, value, field):
+    """An option of a stage's own config is ``magic run``'s flag under the stage's name: nothing
+    copies it."""
+    cfg = tyro.cli(RunConfig, args=[flag, value], default=PRESETS["quick"])
+    got = cfg
+    for name in field:
+        got = getattr(got, name)
+    assert str(got) == value and cfg != PRESETS["quick"]
 
 
-@pytest.mark.parametrize(("flat", "nested", "value"), FLAT_AND_NESTED, ids=lambda x: str(x))
-def test_flat_flags_are_aliases_of_the_nested_ones(flat, nested, value):
-    """``magic run --budget 30`` parses to the config of ``--search.budget 30``, and differs from
-    the preset."""
-    base = PRESETS["quick"]
-    via_flat = tyro.cli(RunConfig, args=[flat, *value], default=base)
-    assert via_flat == tyro.cli(RunConfig, args=[nested, *value], default=base) != base
-
-
-def test_every_flat_name_has_its_alias():
-    """The flat names a JSON file may use are exactly the aliases the flag test covers."""
-    from optimize.app.config import _STAGES
-    from optimize.app.flags import flat_names
-
-    assert sorted(flat_names(_STAGES)) == sorted(
-        f[2:].replace("-", "_") for f, _, _ in FLAT_AND_NESTED
-    )
+@pytest.mark.parametrize(
+    ("stage", "name"), [(s, n) for s, owned in RUN_OWNED.items() for n in owned]
+)
+def test_run_owned_fields_are_errors(stage, name):
+    """A stage field the run sets (its folders, seed, task, policy) is an error naming it."""
+    value = {"task": "reach", "seed": 3, "workers": 5, "resume": True}.get(name, "elsewhere")
+    with pytest.raises(RunError, match=rf"{stage}\.{name}=.* is the run's"):
+        PRESETS["quick"].updated(**{stage: {name: value}})
 
 
 def test_run_sets_the_search_evaluator_and_pruner(tmp_path):
     """``magic run --search.eval.workers 3 --search.pruner halving``: the search stage's
-    SearchConfig gets them, its image side stays the collection's; a config file may nest them."""
-    from optimize.app.pipeline import search_config
-
+    SearchConfig gets them, its image side stays the collection's."""
     args = ["--search.eval.workers", "3", "--search.eval.precision", "bfloat16"]
-    args += [
-        "--search.pruner",
-        "halving",
-        "--search.min-resource",
-        "2",
-        "--collect.image-size",
-        "48",
-    ]
+    args += ["--search.pruner", "halving", "--search.min-resource", "2"]
+    args += ["--collect.image-size", "48"]
     cfg = tyro.cli(RunConfig, args=args, default=PRESETS["quick"])
-    search = search_config(cfg, tmp_path / "policy", tmp_path / "search")
+    search = cfg.search_config(tmp_path / "policy", tmp_path / "search")
     assert (search.pruner, search.min_resource, search.rungs) == ("halving", 2, (2, 8, 16))
     assert (search.eval.workers, search.eval.precision, search.eval.image_size) == (
         3,
@@ -275,15 +239,11 @@ def test_run_sets_the_search_evaluator_and_pruner(tmp_path):
         48,
     )
     assert search.eval.envs_per_worker == 8 and search.parallel == cfg.search.parallel
-    path = tmp_path / "cfg.json"
-    path.write_text(json.dumps({"search": {"pruner": "halving", "eval": {"workers": 3}}}))
-    assert _split_config(["--config", str(path)])[0].search.eval.workers == 3
-    path.write_text(json.dumps({"search": {"eval": {"workerz": 3}}}))
-    with pytest.raises(RunError, match=r"unknown fields \['workerz'\] in EvalSettings"):
-        _split_config(["--config", str(path)])
+    assert (search.policy, search.out, search.seed) == (tmp_path / "policy", tmp_path / "search", 0)
     # without them the search is the one of before: no pruner, one worker, 8 envs
-    plain = search_config(PRESETS["quick"], tmp_path / "policy", tmp_path / "search")
+    plain = PRESETS["quick"].search_config(tmp_path / "policy")
     assert (plain.pruner, plain.eval.workers, plain.eval.envs_per_worker) == ("none", 1, 8)
+    assert plain.out == PRESETS["quick"].out / "search"
 
 
 def test_finished_pruned_search_is_skipped(tmp_path, capsys):
@@ -294,5 +254,5 @@ def test_finished_pruned_search_is_skipped(tmp_path, capsys):
     (tmp_path / "search").mkdir()
     best = tmp_path / "search" / "best.json"
     best.write_text(json.dumps({"complete": 1, "pruned": 2}))
-    assert search_stage(cfg, tmp_path / "no-policy", StageTimer({})) == tmp_path / "search"
+    assert search_stage(cfg, tmp_path / "no-policy", StageTimer({})).out == tmp_path / "search"
     assert "3 designs already evaluated" in capsys.readouterr().out

@@ -124,7 +124,7 @@ def test_killed_study_resumes(tmp_path):
         "6",
         "--episodes",
         "2",
-        "--image-size",
+        "--eval.image-size",
         "24",
         "--top-k",
         "1",
@@ -210,24 +210,21 @@ def test_bad_storage_is_a_search_error(tmp_path, url, match):
     assert "secret" not in str(caught.value)
 
 
-#: Each evaluation flag of before the nesting (issue 16), its nested spelling and a value that
-#: differs from the default.
+#: Each evaluation flag and a value that differs from the default.
 EVAL_FLAGS = [
-    ("--workers", "--eval.workers", "2"),
-    ("--envs-per-worker", "--eval.envs-per-worker", "3"),
-    ("--image-size", "--eval.image-size", "64"),
-    ("--precision", "--eval.precision", "bfloat16"),
-    ("--backend", "--eval.backend", "ray"),
+    ("--eval.workers", "2"),
+    ("--eval.envs-per-worker", "3"),
+    ("--eval.image-size", "64"),
+    ("--eval.precision", "bfloat16"),
+    ("--eval.backend", "ray"),
 ]
 
 
-def test_flat_eval_flags_are_aliases_of_the_nested_ones():
-    """``magic optimize --workers 2 --image-size 64 …`` parses to the config of ``--eval.workers 2
-    --eval.image-size 64 …``: the settings land in ``eval``, with the search's mode and seed."""
+def test_eval_flags_land_in_eval():
+    """``magic optimize --eval.workers 2 --eval.image-size 64 …``: the settings land in ``eval``,
+    with the search's mode and seed."""
     base = ["--objective", "expert", "--seed", "4"]
-    flat = tyro.cli(SearchConfig, args=base + [a for f, _, v in EVAL_FLAGS for a in (f, v)])
-    nested = tyro.cli(SearchConfig, args=base + [a for _, n, v in EVAL_FLAGS for a in (n, v)])
-    assert flat == nested
+    nested = tyro.cli(SearchConfig, args=base + [a for f, v in EVAL_FLAGS for a in (f, v)])
     assert nested.eval == EvalConfig(
         mode="expert",
         episodes=20,
