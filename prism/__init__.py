@@ -23,35 +23,84 @@ What lives here:
   `ChunkFollower` executes a chunked head's temporal ensemble (`model.action_chunk`).
 - `cli`: `magic train`, its options generated from `PRISMConfig`.
 - `errors`: `PrismError` and its subclasses.
+
+The names below load on first use, so that importing a config (`from prism.config import
+PRISMConfig`, as `magic run --help` does) loads no torch.
 """
 
-from prism.augment import augment_images
-from prism.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
-from prism.config import AugmentConfig, ModelConfig, PRISMConfig
-from prism.data import PrismDataset, StepBatchSampler
-from prism.errors import (
-    CheckpointError,
-    ConfigError,
-    DatasetError,
-    ObservationError,
-    PrismError,
-    ShapeError,
-)
-from prism.losses import align_loss, alignment_distance, bc_loss, quaternion_angle
-from prism.model import MagicModel
-from prism.policy import (
-    ChunkFollower,
-    Policy,
-    PolicyEnsemble,
-    combine_actions,
-    load_acting,
-    load_policy,
-    temporal_ensemble,
-    write_ensemble,
-)
-from prism.schema import PRIVILEGED_KEYS, PRIVILEGED_SIZES, TASKS, flatten_privileged
-from prism.stats import Statistics
-from prism.trainer import Trainer, snapshot_folder, snapshots
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from prism.augment import augment_images
+    from prism.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
+    from prism.config import AugmentConfig, ModelConfig, PRISMConfig
+    from prism.data import PrismDataset, StepBatchSampler
+    from prism.errors import (
+        CheckpointError,
+        ConfigError,
+        DatasetError,
+        ObservationError,
+        PrismError,
+        ShapeError,
+    )
+    from prism.losses import align_loss, alignment_distance, bc_loss, quaternion_angle
+    from prism.model import MagicModel
+    from prism.policy import (
+        ChunkFollower,
+        Policy,
+        PolicyEnsemble,
+        combine_actions,
+        load_acting,
+        load_policy,
+        temporal_ensemble,
+        write_ensemble,
+    )
+    from prism.schema import PRIVILEGED_KEYS, PRIVILEGED_SIZES, TASKS, flatten_privileged
+    from prism.stats import Statistics
+    from prism.trainer import Trainer, snapshot_folder, snapshots
+
+#: public name -> the submodule that defines it
+_EXPORTS: dict[str, str] = {
+    "augment_images": "prism.augment",
+    "Checkpoint": "prism.checkpoint",
+    "load_checkpoint": "prism.checkpoint",
+    "save_checkpoint": "prism.checkpoint",
+    "AugmentConfig": "prism.config",
+    "ModelConfig": "prism.config",
+    "PRISMConfig": "prism.config",
+    "PrismDataset": "prism.data",
+    "StepBatchSampler": "prism.data",
+    "CheckpointError": "prism.errors",
+    "ConfigError": "prism.errors",
+    "DatasetError": "prism.errors",
+    "ObservationError": "prism.errors",
+    "PrismError": "prism.errors",
+    "ShapeError": "prism.errors",
+    "align_loss": "prism.losses",
+    "alignment_distance": "prism.losses",
+    "bc_loss": "prism.losses",
+    "quaternion_angle": "prism.losses",
+    "MagicModel": "prism.model",
+    "ChunkFollower": "prism.policy",
+    "Policy": "prism.policy",
+    "PolicyEnsemble": "prism.policy",
+    "combine_actions": "prism.policy",
+    "load_acting": "prism.policy",
+    "load_policy": "prism.policy",
+    "temporal_ensemble": "prism.policy",
+    "write_ensemble": "prism.policy",
+    "PRIVILEGED_KEYS": "prism.schema",
+    "PRIVILEGED_SIZES": "prism.schema",
+    "TASKS": "prism.schema",
+    "flatten_privileged": "prism.schema",
+    "Statistics": "prism.stats",
+    "Trainer": "prism.trainer",
+    "snapshot_folder": "prism.trainer",
+    "snapshots": "prism.trainer",
+}
 
 __all__ = [
     "PRIVILEGED_KEYS",
@@ -91,3 +140,15 @@ __all__ = [
     "temporal_ensemble",
     "write_ensemble",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'prism' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
