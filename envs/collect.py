@@ -16,7 +16,7 @@ import json
 import time
 from collections.abc import Generator, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, Literal, cast
+from typing import Annotated, Any, Literal
 
 import gymnasium as gym
 import imageio.v2 as imageio
@@ -35,10 +35,11 @@ from morphgym.dataset import (
     shard_paths,
     write_shard,
 )
+from morphgym.episode import record_episode
 from morphgym.errors import EnvConfigError
 from morphgym.experts import make_expert
 from morphgym.experts.place import INSERT_TOL, RELEASE_EARLY, check_insert_tol
-from morphgym.mjcf import TASKS, build_model, mjcf_sha1
+from morphgym.mjcf import TASKS, build_model
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
 from morphgym.rendering import side_by_side
@@ -46,9 +47,6 @@ from morphgym.schema import FORMAT_VERSION
 from morphgym.spatial import axis_angle_quat, quat_mul
 from morphgym.tasks.place import PlaceTask
 from morphgym.workers import WorkerPool
-
-if TYPE_CHECKING:
-    from morphgym.env import MorphEnv
 
 NOISE_FIELDS = ("noise_xyz", "noise_rot", "kick_prob")
 KICK_SCALE = 4.0  # a kick is this many times the step noise
@@ -190,22 +188,15 @@ def run_episode(
     the episode seed, while the episode records the clean expert action as the label and the
     executed one in ``executed_actions``.
     """
-    obs, info = env.reset(seed=seed)
-    expert.reset(obs, info)
-    u = cast("MorphEnv", env.unwrapped)
-    episode = Episode(u.task_name, seed, u.morph.to_array(), mjcf_sha1(u.morph, u.task_name))
     rng = np.random.default_rng([seed, 0xDA27])
-    if noise:
-        episode.source = "expert+noise"
-    while True:
+
+    def label(obs: dict[str, Any]) -> tuple[np.ndarray, np.ndarray | None]:
         action = expert.act(obs)
-        executed = noisy_action(action, rng, noise) if noise else action
-        episode.add(obs, action, u.data.qpos, u.data.qvel, executed if noise else None)
-        obs, _, terminated, truncated, info = env.step(executed)
-        if terminated or truncated:
-            break
-    episode.success = bool(info["is_success"])
-    return episode, info
+        return action, noisy_action(action, rng, noise) if noise else None
+
+    source = "expert+noise" if noise else "expert"
+    episode, result = record_episode(env, label, seed, expert=expert, source=source)
+    return episode, result.info
 
 
 def run_unit(cfg_key: dict[str, Any], unit: int, out: str) -> dict[str, Any]:

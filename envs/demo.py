@@ -11,7 +11,7 @@ import dataclasses
 import json
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import gymnasium as gym
 import imageio.v2 as imageio
@@ -20,6 +20,7 @@ import tyro
 from tqdm import tqdm
 
 from morphgym import constants as C
+from morphgym.episode import EpisodeResult, rollout
 from morphgym.experts import make_expert
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
@@ -43,6 +44,28 @@ class DemoConfig:
             )
 
 
+def _episode(
+    env: gym.Env, cfg: DemoConfig, row: list[np.ndarray], frames: list[np.ndarray]
+) -> EpisodeResult:
+    """The expert's episode of ``env``: the reset's half-size overview | onboard tile onto
+    ``row``, and an overview | onboard frame a step onto ``frames``."""
+    expert = make_expert(env)
+
+    def tile(obs: dict[str, Any], info: dict[str, Any]) -> None:
+        overview = env.render()
+        assert isinstance(overview, np.ndarray)  # render_mode="rgb_array"
+        row.append(side_by_side(overview[::2, ::2], obs["image"]))
+
+    def frame(obs: dict[str, Any], action: np.ndarray, reward: float, info: dict[str, Any]) -> None:
+        overview = env.render()
+        assert isinstance(overview, np.ndarray)
+        frames.append(side_by_side(overview, obs["image"]))
+
+    return rollout(
+        env, expert.act, cfg.seed, expert=expert, on_reset=tile, on_step=frame, max_steps=cfg.steps
+    )
+
+
 def run_demo(cfg: DemoConfig) -> Path:
     """Runs the demo and returns the output folder."""
     cfg.out.mkdir(parents=True, exist_ok=True)
@@ -55,24 +78,13 @@ def run_demo(cfg: DemoConfig) -> Path:
     steps = 0
     for name, morph in designs.items():
         frames: list[np.ndarray] = []
-        row, outcome = [], {}
+        row: list[np.ndarray] = []
+        outcome = {}
         for task, env_id in ENV_IDS.items():
             env = gym.make(env_id, morph=morph, image_size=cfg.image_size, render_mode="rgb_array")
-            expert = make_expert(env)
-            obs, info = env.reset(seed=cfg.seed)
-            expert.reset(obs, info)
-            overview = env.render()
-            assert isinstance(overview, np.ndarray)  # render_mode="rgb_array"
-            row.append(side_by_side(overview[::2, ::2], obs["image"]))
-            for _ in range(cfg.steps):
-                obs, _, terminated, truncated, info = env.step(expert.act(obs))
-                frame = env.render()
-                assert isinstance(frame, np.ndarray)
-                frames.append(side_by_side(frame, obs["image"]))
-                steps += 1
-                if terminated or truncated:
-                    break
-            outcome[task] = bool(info["is_success"])
+            result = _episode(env, cfg, row, frames)
+            steps += result.steps
+            outcome[task] = result.success
             bar.update()
             bar.set_postfix(steps_per_s=f"{steps / (time.perf_counter() - t0):.0f}")
             env.close()

@@ -29,7 +29,8 @@ from tqdm import tqdm
 
 from morphgym import constants as C
 from morphgym.collect import parse_morph
-from morphgym.experts import make_expert
+from morphgym.episode import EpisodeResult, rollout
+from morphgym.experts import Expert, make_expert
 from morphgym.mjcf import ROBOT_GEOM_GROUP, TASKS
 from morphgym.morphology import Morphology
 from morphgym.registration import ENV_IDS
@@ -96,6 +97,34 @@ def _target(env: Any, task: str) -> tuple[mujoco.mjtObj, set[int]]:
     return mujoco.mjtObj.mjOBJ_GEOM, {model.geom("object").id}
 
 
+def _episode(
+    env: gym.Env,
+    expert: Expert,
+    meter: OcclusionMeter,
+    seed: int,
+    visible: list[float],
+    tiles: list[np.ndarray] | None,
+) -> EpisodeResult:
+    """The expert's episode ``seed``: the target's visible fraction before each step onto
+    ``visible`` (where in view), and with ``tiles`` the reset's half-size overview | onboard."""
+    u = cast("MorphEnv", env.unwrapped)
+
+    def tile(obs: dict[str, Any], info: dict[str, Any]) -> None:
+        overview = env.render()
+        assert isinstance(overview, np.ndarray)  # render_mode="rgb_array"
+        assert tiles is not None  # tile is the on_reset only with tiles
+        tiles.append(side_by_side(overview, obs["image"])[::2, ::2])  # half size
+
+    def act(obs: dict[str, Any]) -> np.ndarray:
+        # the target of this episode's reset (close: the cabinet it chose), in the state acted on
+        fraction = meter.visible_fraction(u.data, *_target(u, u.task_name))
+        if fraction is not None:
+            visible.append(fraction)
+        return expert.act(obs)
+
+    return rollout(env, act, seed, expert=expert, on_reset=None if tiles is None else tile)
+
+
 def reachability(morph: Morphology, points: int, seed: int) -> float:
     """Fraction of reach-workspace points (gripper down) that reset-time IK reaches."""
     env = cast("MorphEnv", gym.make(ENV_IDS["reach"], morph=morph, image_size=16).unwrapped)
@@ -126,7 +155,7 @@ def inspect(cfg: InspectConfig) -> dict[str, Any]:
     assert isinstance(morph, Morphology)
     cfg.out.mkdir(parents=True, exist_ok=True)
     sheet: dict[str, Any] = {"morph": morph.to_dict(), "lengths": morph.lengths(), "tasks": {}}
-    tiles = []
+    tiles: list[np.ndarray] = []
     bar = tqdm(total=len(TASKS) * cfg.episodes, desc="inspect", unit="episode")
     for task in TASKS:
         env = gym.make(
@@ -138,21 +167,8 @@ def inspect(cfg: InspectConfig) -> dict[str, Any]:
         outcomes: collections.Counter[str] = collections.Counter()
         visible: list[float] = []
         for k in range(cfg.episodes):
-            obs, info = env.reset(seed=cfg.seed + k)
-            expert.reset(obs, info)
-            if k == 0:
-                overview = env.render()
-                assert isinstance(overview, np.ndarray)  # render_mode="rgb_array"
-                tiles.append(side_by_side(overview, obs["image"])[::2, ::2])  # half size
-            objtype, ids = _target(u, task)
-            while True:
-                fraction = meter.visible_fraction(u.data, objtype, ids)
-                if fraction is not None:
-                    visible.append(fraction)
-                obs, _, terminated, truncated, info = env.step(expert.act(obs))
-                if terminated or truncated:
-                    break
-            outcomes["success" if info["is_success"] else (expert.result.failure or "timeout")] += 1
+            result = _episode(env, expert, meter, cfg.seed + k, visible, tiles if k == 0 else None)
+            outcomes["success" if result.success else (expert.result.failure or "timeout")] += 1
             bar.update()
         meter.close()
         env.close()

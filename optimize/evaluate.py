@@ -135,6 +135,12 @@ def _run_batch(
 ) -> list[tuple[int, bool, int, dict[str, float], dict[str, float]]]:
     """Episodes ``seeds`` on ``envs_per_worker`` envs stepped together.
 
+    Its own loop, not ``morphgym.episode.rollout`` (the one-env loop of every other stage): the
+    envs step in lockstep so that the policy acts on the batch of their observations in one call
+    a step, each env starting the next seed when its episode ends; a loop per env would call the
+    policy once per env and step. The expert's episodes run in the same slots, so both modes
+    count steps and terms in one place.
+
     A policy acts through a ``prism.ChunkFollower``: for a chunked head (``model.action_chunk`` >
     1) each env executes the temporal ensemble of its last chunks, its history cleared at every
     episode start; for the paper's one action it is ``policy.act`` on the batch, unchanged.

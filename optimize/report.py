@@ -21,9 +21,8 @@ import shutil
 import sys
 import time
 import warnings
-from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, Literal
+from typing import Annotated, Any, Literal
 
 import gymnasium as gym
 import imageio.v2 as imageio
@@ -35,6 +34,7 @@ from matplotlib.figure import Figure
 import morphgym
 from morphgym import BASE_LENGTHS, DELTA_RANGES, LINKS, Morphology, side_by_side
 from morphgym.constants import CONTROL_HZ, OVERVIEW_SIZE
+from morphgym.episode import Act, EpisodeResult, rollout
 from optimize.errors import OptimizeError
 from optimize.evaluate import HELD_OUT_SEED, image_size_for, wilson_interval
 from optimize.pruning import cost_lines, total_env_steps, trial_costs
@@ -45,9 +45,6 @@ from optimize.search import (
     study_storage,
     surrogate_results,
 )
-
-if TYPE_CHECKING:
-    import mujoco
 
 
 class ReportError(OptimizeError):
@@ -285,12 +282,6 @@ def plot_lengths(human: Design, best: Design, path: Path) -> None:
 
 
 # ---------------------------------------------------------------------------- renders and videos
-def _frame(env: gym.Env, onboard: mujoco.Renderer) -> np.ndarray:
-    """Overview (480 × 640) | onboard (480 × 480) of the env's current state: (480, 1120, 3) uint8."""
-    onboard.update_scene(env.unwrapped.data, camera="onboard")  # type: ignore[attr-defined]
-    return side_by_side(env.render(), onboard.render())
-
-
 def replay(
     scfg: SearchConfig, morph: Morphology, steps: int, video: Path | None
 ) -> tuple[list[np.ndarray], dict[str, dict[str, Any]]]:
@@ -300,20 +291,16 @@ def replay(
         scfg: the search's config (tasks, objective, policy, image size, seed).
         morph: the design.
         steps: most env steps per task; without ``video`` only the reset is rendered.
-        video: the mp4 to write (20 fps, frames of :func:`_frame`, the tasks in turn), or ``None``.
+        video: the mp4 to write (20 fps, overview (480 × 640) | onboard (480 × 480) frames, the
+            tasks in turn), or ``None``.
 
     Returns:
         the frame at the reset of each task, and with ``video`` each task's outcome
         (success, steps).
     """
-    import mujoco  # after morphgym, which chooses the GL backend (EGL) before mujoco loads
-
-    mode: Literal["onboard", "privileged"] = (
-        "privileged" if scfg.objective == "privileged" else "onboard"
-    )
     policy = None
     if scfg.objective != "expert":
-        from prism import ChunkFollower, load_acting
+        from prism import load_acting
 
         policy = load_acting(scfg.policy)  # type: ignore[arg-type]  # a run or an ensemble
     firsts: list[np.ndarray] = []
@@ -325,40 +312,54 @@ def replay(
     )
     try:
         for task in TASK_GROUPS[scfg.task]:
-            env = gym.make(
+            with gym.make(
                 morphgym.ENV_IDS[task],
                 morph=morph,
                 image_size=image_size_for(scfg.eval.image_size, policy),
                 render_mode="rgb_array",
                 rotation_action="delta" if policy is None else policy.rotation_action,
-            )
-            side = OVERVIEW_SIZE[0]
-            onboard = mujoco.Renderer(env.unwrapped.model, side, side)  # type: ignore[attr-defined]
-            try:
-                obs, info = env.reset(seed=HELD_OUT_SEED + scfg.seed)
-                if policy is None:
-                    expert = morphgym.make_expert(env)
-                    expert.reset(obs, info)
-                    act: Callable[[dict[str, Any]], np.ndarray] = expert.act
-                else:  # as the evaluator acts: a chunked head's temporal ensemble
-                    act = functools.partial(ChunkFollower(policy, 1).act, slots=0, mode=mode)
-                firsts.append(_frame(env, onboard))
-                if writer is None:
-                    continue
-                writer.append_data(firsts[-1])
-                n, done = 0, False
-                while n < steps and not done:
-                    obs, _, terminated, truncated, info = env.step(act(obs))
-                    writer.append_data(_frame(env, onboard))
-                    n, done = n + 1, terminated or truncated
-                outcomes[task] = {"success": bool(info["is_success"]), "steps": n}
-            finally:
-                onboard.close()
-                env.close()
+            ) as env:
+                result = _replay_episode(env, scfg, policy, writer, steps, firsts)
+            if writer is not None:
+                outcomes[task] = {"success": result.success, "steps": result.steps}
     finally:
         if writer is not None:
             writer.close()
     return firsts, outcomes
+
+
+def _replay_episode(
+    env: gym.Env, scfg: SearchConfig, policy: Any, writer: Any, steps: int, firsts: list[np.ndarray]
+) -> EpisodeResult:
+    """:func:`replay`'s episode of ``env``: its reset's frame onto ``firsts`` and, with a
+    ``writer`` (imageio's), that frame and one a step, at most ``steps`` (without: no step)."""
+    import mujoco  # after morphgym, which chooses the GL backend (EGL) before mujoco loads
+
+    expert = None if policy is not None else morphgym.make_expert(env)
+    if expert is not None:
+        act: Act = expert.act
+    else:  # as the evaluator acts: a chunked head's temporal ensemble
+        from prism.policy import ChunkFollower, Mode
+
+        mode: Mode = "privileged" if scfg.objective == "privileged" else "onboard"
+        act = functools.partial(ChunkFollower(policy, 1).act, slots=0, mode=mode)
+    side = OVERVIEW_SIZE[0]
+    with mujoco.Renderer(env.unwrapped.model, side, side) as onboard:  # type: ignore[attr-defined]
+
+        def shot() -> np.ndarray:  # overview | onboard of the env's state: (480, 1120, 3) uint8
+            onboard.update_scene(env.unwrapped.data, camera="onboard")  # type: ignore[attr-defined]
+            return side_by_side(env.render(), onboard.render())
+
+        def first(obs: dict[str, Any], info: dict[str, Any]) -> None:
+            firsts.append(shot())
+            if writer is not None:
+                writer.append_data(firsts[-1])
+
+        def frame(obs: dict[str, Any], action: np.ndarray, reward: float, info: dict) -> None:
+            writer.append_data(shot())
+
+        seed, most = HELD_OUT_SEED + scfg.seed, 0 if writer is None else steps
+        return rollout(env, act, seed, expert=expert, on_reset=first, on_step=frame, max_steps=most)
 
 
 # ---------------------------------------------------------------------------- the page

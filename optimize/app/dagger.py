@@ -17,14 +17,22 @@ import dataclasses
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any, cast
 
 import numpy as np
 import tyro
 from tqdm import tqdm
 
 from optimize.errors import OptimizeError
+
+if TYPE_CHECKING:
+    import gymnasium as gym
+
+    from morphgym.env import MorphEnv
+    from morphgym.experts import Expert
+    from prism.policy import ChunkFollower, Mode, Policy
 
 ROLLOUT_SEED = 2_000_000
 """Rollout seeds start here: apart from collection (0 …) and evaluation (10⁶ …)."""
@@ -129,8 +137,8 @@ def _rollout_unit(
     import torch
 
     import morphgym
-    from morphgym.dataset import Episode, write_shard
-    from morphgym.mjcf import mjcf_sha1
+    from morphgym.dataset import write_shard
+    from morphgym.episode import record_episode
     from prism import ChunkFollower, load_policy
 
     torch.set_num_threads(1)
@@ -144,35 +152,47 @@ def _rollout_unit(
     expert.patient = labels == "patient"
     episodes, successes, t0 = [], 0, time.perf_counter()
     for seed in seeds:
-        obs, info = env.reset(seed=seed)
-        expert.reset(obs, info)
         if follower is not None:
             follower.reset(0)
         rng = np.random.default_rng([seed, 0xDA66])
-        u = env.unwrapped
-        episode = Episode(u.task_name, seed, u.morph.to_array(), mjcf_sha1(u.morph, u.task_name))
-        episode.source = "policy+expert-labels"
-        for _ in range(max_steps):
-            label = expert.act(obs)
-            ensembled = None
-            if follower is not None:  # every step, the expert's too: the chunks follow the episode
-                ensembled = follower.act(obs, 0, mode)  # type: ignore[arg-type]  # a checked str
-            if rng.random() < beta:
-                executed = label
-            else:
-                executed = np.asarray(pol.act(obs, mode=mode)) if ensembled is None else ensembled
-                if pol.rotation_action == "target":  # the env and the dataset take a turn
-                    executed = u.delta_action(executed)
-            episode.add(obs, label, u.data.qpos, u.data.qvel, executed)
-            obs, _, terminated, truncated, info = env.step(executed)
-            if terminated or truncated:
-                break
-        episode.success = bool(info.get("is_success", False))
+        label = _mixed(env, expert, pol, follower, mode, beta, rng)  # type: ignore[arg-type]  # a checked str
+        episode, _ = record_episode(
+            env, label, seed, expert=expert, source="policy+expert-labels", max_steps=max_steps
+        )
         successes += episode.success
         episodes.append(episode)
     stats = {"seeds": seeds, "successes": successes, "wall_s": time.perf_counter() - t0}
     write_shard(Path(path), episodes, stats, morphgym.ENV_IDS[task], image_size)
     return stats
+
+
+def _mixed(
+    env: gym.Env,
+    expert: Expert,
+    pol: Policy,
+    follower: ChunkFollower | None,
+    mode: Mode,
+    beta: float,
+    rng: np.random.Generator,
+) -> Callable[[dict[str, Any]], tuple[np.ndarray, np.ndarray]]:
+    """A rollout's step (``morphgym.episode.record_episode``'s ``label``): the expert labels the
+    state, and the env executes that label with chance ``beta`` (one ``rng`` draw a step), else
+    the policy's action (a chunked head's temporal ensemble through ``follower``)."""
+    u = cast("MorphEnv", env.unwrapped)
+
+    def label(obs: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        action = expert.act(obs)
+        ensembled = None
+        if follower is not None:  # every step, the expert's too: the chunks follow the episode
+            ensembled = follower.act(obs, 0, mode)
+        if rng.random() < beta:
+            return action, action
+        executed = np.asarray(pol.act(obs, mode=mode)) if ensembled is None else ensembled
+        if pol.rotation_action == "target":  # the env and the dataset take a turn
+            executed = u.delta_action(executed)
+        return action, executed
+
+    return label
 
 
 def rollout_folders(cfg: DaggerConfig, r: int) -> list[Path]:
