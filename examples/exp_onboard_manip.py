@@ -6,11 +6,12 @@ from ``--eval-seed``, 10⁶ by default) of the human design, per task. Every sta
 disk (``--runs``); the data are collected once and shared by the arms.
 
 Row 0 (``paper``) is the paper's PRISM. The other arms carry the levers that made π_R work on reach
-(docs/results.md, "The rotation as a target orientation"): the target rotation, the perturbed
+(docs/notebook/onboard-reach.md, "The rotation as a target orientation"): the target rotation, the perturbed
 frames (``perturb-32-*``: reach only; ``perturb-all-*``: every task, the manipulation tasks' before
 contact, morphgym.perturb) and more optimiser steps. ``--seeds 0 1`` adds training seeds.
 ``DEFAULT_ARM`` (``perturb-all-target-3x``) got π_R 0.16, 0.29 and 0.16 pooled over pick, place and
-close on training seeds 0, 1 and 2 (docs/results.md, "Perturbed frames on the manipulation tasks").
+close on training seeds 0, 1 and 2 (docs/notebook/onboard-manipulation.md, "Perturbed frames on the
+manipulation tasks").
 ``--insert-tol 0.03`` collects place with the expert's early release (π_P places; π_R lower).
 An arm with ``ema_decay`` is scored twice, with its moving average and with its optimiser weights
 (row ``<arm>@raw``, the same training); an arm with ``model.action_chunk`` > 1 three times: with
@@ -105,7 +106,7 @@ ARMS: dict[str, dict[str, Any]] = {
     "perturb-next-target-3x": _ALL | {"perturb_labels": "next", "steps_factor": 3},
     # the default arm with encoder R keeping where things are: a spatial soft-argmax of 32
     # keypoints (Levine et al. 2016; not yet run on these tasks), or CoordConv's two
-    # pixel-coordinate channels (docs/results.md, "CoordConv channels for encoder R")
+    # pixel-coordinate channels (docs/notebook/onboard-manipulation.md, "CoordConv channels")
     "perturb-all-target-3x-keypoint": _DEFAULT | {"model": {"image_encoder": "keypoint"}},
     "perturb-all-target-3x-coord": _DEFAULT | {"model": {"coord_channels": True}},
     # the default arm with the task in the convolutions (FiLM): against the task interference of
@@ -114,7 +115,7 @@ ARMS: dict[str, dict[str, Any]] = {
     # the default arm with action chunks (ACT, Zhao et al. 2023): the head predicts the next 8
     # actions, and each step executes the temporal ensemble of the last 8 chunks' predictions,
     # against the closed-loop drift of a one-frame π_R (and place's "just before / just after"
-    # the release; docs/results.md, "Action chunks")
+    # the release; docs/notebook/onboard-manipulation.md, "Action chunks")
     "perturb-all-target-3x-chunk8": _DEFAULT | {"model": {"action_chunk": 8}},
     # the default arm with DrQ's random shift of every training image (±4 px at 64²): against
     # encoder R's over-fitting to the demonstrations' images
@@ -141,7 +142,8 @@ ARMS: dict[str, dict[str, Any]] = {
     # 6000-step continuation together, without the continuation's restart of Adam
     "perturb-all-target-4x-ema": _ALL | {"steps_factor": 4, "ema_decay": 0.999},
     # the coordinate channels with a moving average: the start of the -finetune arm below, which
-    # combines the two levers that lie above the default arm's six networks (docs/results.md)
+    # combines the two levers that lie above the default arm's six networks
+    # (docs/notebook/onboard-manipulation.md)
     "perturb-all-target-3x-coord-ema": (
         _DEFAULT | {"model": {"coord_channels": True}, "ema_decay": 0.999}
     ),
@@ -171,8 +173,9 @@ DERIVED: dict[str, dict[str, Any]] = {
         "dagger": {"rounds": 1, "beta": 0.3, "max_steps": 150, "labels": "patient"},
     },
     "perturb-all-target-3x-ema-finetune": {"start": "perturb-all-target-3x-ema"},
-    # the restart with the average on the coordinate channels' network (docs/results.md, "The
-    # coordinate channels with the average and the restart": worse than either alone)
+    # the restart with the average on the coordinate channels' network
+    # (docs/notebook/onboard-manipulation.md, "The coordinate channels with the average and the
+    # restart": worse than either alone)
     "perturb-all-target-3x-coord-ema-finetune": {"start": "perturb-all-target-3x-coord-ema"},
 }
 for _name, _fields in DERIVED.items():  # the start's data and training fields, then its own

@@ -7,7 +7,7 @@ on the human design. Every stage resumes what is on disk (``--runs``).
 Without ``--ablation`` or ``--arms`` it trains row 0 (``paper``) and the project's default
 configuration (``DEFAULT_ARMS[scale]``: perturbed frames and the target rotation, with three
 times the steps at ``small``). With it, every
-arm of ``ARMS``: row 0 is the paper's PRISM, each other arm changes one thing (docs/results.md,
+arm of ``ARMS``: row 0 is the paper's PRISM, each other arm changes one thing (docs/notebook/onboard-reach.md,
 "What makes π_R see"). ``--seeds 0 1`` adds training seeds.
 
 Time here (2 cores, measured 2026-12-16): ``quick`` ≈ 8 min an arm (collection 1.5 min, once;
