@@ -79,8 +79,8 @@ class Scale:
     train_seeds: int = 2
     # the first episode seed of the final evaluations: FRESH_SEED by default, episodes no search
     # saw (a search scores a design's episode k on seed HELD_OUT_SEED + seed + k, k < 10⁶); with
-    # HELD_OUT_SEED (the default until 2026-12-21) a chosen design's rate is read on the episodes
-    # it was chosen on
+    # HELD_OUT_SEED a chosen design's rate is read on the episodes it was chosen on, a selection
+    # effect
     eval_seed: int = FRESH_SEED
     # designs of each search an experiment runs beyond the base run's (C's two timed searches,
     # D's reach and manipulation searches) in place of the scale's (timed_search_budget,
@@ -158,18 +158,17 @@ class Scale:
 
     @property
     def steps_factor(self) -> int:
-        """How many times the steps of A–D's older tables the project's PRISM trains D's and the
-        targeted policies below the paper's scale: 3, as the base run's steps grew 3× when π_R
-        began to work on reach (the ``small`` preset's 10 000 became 30 000, for either PRISM)
-        and as π_R's manipulation default at D's data (``examples/exp_onboard_manip.py``'s
-        ``perturb-all-target-3x``, docs/results.md); 1 with the paper's PRISM and at the paper's
-        scale, which keep those steps."""
+        """How many times its scale's ``target_steps`` and ``multitask_steps`` the project's PRISM
+        trains below the paper's scale: 3, as π_R needs 3× the steps to see on reach (the
+        ``small`` preset trains 30 000) and on the manipulation tasks at D's data
+        (``examples/exp_onboard_manip.py``'s ``perturb-all-target-3x``,
+        docs/notebook/onboard-manipulation.md); 1 with the paper's PRISM and at the paper's
+        scale."""
         return 3 if self.prism == "project" and self.name != "paper" else 1
 
     @property
     def multitask_train_steps(self) -> int:
-        """Experiment D's training steps: ``multitask_steps`` × :attr:`steps_factor` (the paper's
-        PRISM's steps made D's tables before 2026-12-20)."""
+        """Experiment D's training steps: ``multitask_steps`` × :attr:`steps_factor`."""
         return self.multitask_steps * self.steps_factor
 
     @property
@@ -177,7 +176,7 @@ class Scale:
         """The targeted policies' training steps: ``target_steps`` × :attr:`steps_factor`, so that
         π^T on the largest data size passes over its data about as often as the base run's π_R
         over its own (at ``small``, 6000 × 64 samples: ~8 passes over 800 demonstrations' 49 k
-        samples, π_R ~6 over 324 k; 2000 steps, A's and B's tables before 2026-12-21: ~2.6)."""
+        samples, π_R ~6 over 324 k; with 2000 steps, ~2.6)."""
         return self.target_steps * self.steps_factor
 
     @property
@@ -230,12 +229,12 @@ SCALES: dict[ScaleName, Scale] = {
         extra_designs=2,
         multitask_episodes=300,
         multitask_steps=6000,
-        # 12 until 2026-12-20, 40 until 2026-12-21: the manipulation search still rose late
+        # 120 designs: with 12 and 40 the manipulation search still rose late
         multitask_budget=120,
         multitask_search_episodes=8,
-        # 60 designs (the preset's 20 until 2026-12-20, issue 13), each on 6 episodes first and
-        # on all 24 only if it is in the best quarter then (optimize.pruning); C's two searches
-        # 120 (60 until 2026-12-21: the π_R search still rose at design 59)
+        # 60 designs, each on 6 episodes first and on all 24 only if it is in the best quarter
+        # then (optimize.pruning); C's two searches 120 (with 60 the π_R search still rose at
+        # design 59)
         search={"budget": 60, "pruner": "halving", "min_resource": 6, "reduction_factor": 4},
         timed_budget=120,
     ),
@@ -249,7 +248,7 @@ SCALES: dict[ScaleName, Scale] = {
         extra_designs=4,
         multitask_episodes=1000,
         multitask_steps=12_000,
-        multitask_budget=240,  # twice small's, as C's (80 until 2026-12-21)
+        multitask_budget=240,  # twice small's, as C's
         multitask_search_episodes=16,
         search={"budget": 120, "pruner": "halving", "min_resource": 8, "reduction_factor": 4},
         timed_budget=240,
@@ -296,8 +295,8 @@ class ExperimentArgs:
         tyro.conf.arg(
             help="first episode seed of the final evaluations (>= 1e6, held out from the "
             "demonstrations); the searches score episodes from 1e6, so the default 2e6 reads "
-            "every final rate on episodes no search chose a design on, and 1e6 (the default "
-            "until 2026-12-21) on the searches' own"
+            "every final rate on episodes no search chose a design on, and 1e6 on the "
+            "searches' own"
         ),
     ] = Scale.eval_seed
     search_budget: Annotated[
