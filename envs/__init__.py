@@ -17,6 +17,12 @@ import sys
 # The GL backend must be chosen before mujoco is imported; EGL renders headless on Linux.
 if sys.platform.startswith("linux") and "MUJOCO_GL" not in os.environ:
     os.environ["MUJOCO_GL"] = "egl"
+# llvmpipe (Mesa's CPU renderer) without its rasteriser threads: they do not survive a fork, so a
+# process that had rendered and then forked workers that render (gymnasium's
+# AsyncVectorEnv(context="fork"), make_vec's "async" mode in a notebook) hung in them forever.
+# Read when Mesa first loads; rendering is not slower without them (bench/bench_lp_threads.py).
+if sys.platform.startswith("linux"):
+    os.environ.setdefault("LP_NUM_THREADS", "0")
 
 from morphgym.constants import BASE_LENGTHS, DELTA_RANGES, LINKS
 from morphgym.env import ROTATION_ACTIONS, MorphEnv

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import functools
+import multiprocessing as mp
+import os
 from typing import Any
 
 import gymnasium as gym
@@ -19,6 +22,7 @@ from morphgym.scene import Scene
 from morphgym.schema import PRIVILEGED_KEYS, PRIVILEGED_SIZES  # also importable from here
 from morphgym.spatial import quat_conj, quat_mul, shorten_rotation
 from morphgym.task_table import EXPERTS, TASK_CLASSES
+from morphgym.workers import exit_with_parent
 from morphgym.writer import SceneWriter
 
 ACTION_LOW = np.array([-C.MAX_TRANSLATION_STEP] * 3 + [-1.0] * 4 + [0.0], dtype=np.float32)
@@ -111,6 +115,7 @@ class MorphEnv(gym.Env):
             raise EnvConfigError(
                 f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'"
             )
+        _exit_with_parent_if_worker()
         self.task_name = task
         self.rotation_action = rotation_action
         # The target mode turns as fast as the task's expert.
@@ -314,3 +319,14 @@ class MorphEnv(gym.Env):
 
     def close(self) -> None:
         self._close_renderers()
+
+
+@functools.cache
+def _exit_with_parent_if_worker() -> None:
+    """In a multiprocessing child (a worker of gymnasium's ``AsyncVectorEnv``, of SB3's
+    ``SubprocVecEnv``, of any pool), makes this process exit when its parent does: a parent killed
+    with SIGKILL (an out-of-memory kill, a stopped notebook kernel) would otherwise leave its env
+    workers alive and idle. Once per process; the parent is the OS parent (a forkserver's children
+    die with the forkserver, which dies with its own parent)."""
+    if mp.parent_process() is not None:
+        exit_with_parent(os.getppid())

@@ -11,8 +11,8 @@ The GL context is made by the first :meth:`~CameraRenderer.render`, in the proce
 llvmpipe's rasteriser threads do not survive a fork but its EGL display does, so a forked child that
 made a context on a display its parent had set up waited for those threads forever. That was the
 hang of gymnasium's ``AsyncVectorEnv(context="fork")``, whose parent builds (and closes) one env for
-its spaces without rendering. A parent that has itself rendered still must not fork workers that
-render: use ``spawn`` (``morphgym.make_vec`` does).
+its spaces without rendering. A parent that has itself rendered forks safely only without those
+threads: ``import morphgym`` sets ``LP_NUM_THREADS=0`` unless the user chose (docs/robot.md).
 """
 
 from __future__ import annotations

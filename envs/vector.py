@@ -26,7 +26,7 @@ def make_vec(
         morphs: the design of each sub-env (anything ``Morphology.from_any`` takes, or "random").
         vectorization_mode: ``"sync"`` (one process) or ``"async"`` (a process per sub-env, started
             with ``spawn``, which works whatever GL state the parent holds; ``fork``, gymnasium's
-            default, works with EGL since the renderers give their GL up before a fork, see
+            default, works too, as ``import morphgym`` turns llvmpipe's threads off, see
             :mod:`morphgym.rendering`).
         **kwargs: passed to every ``gymnasium.make`` (``image_size``, ``render_mode``).
     """

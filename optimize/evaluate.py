@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Annotated, Any, Literal
+import os
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
 import tyro
@@ -19,6 +20,9 @@ from morphgym.constants import MAX_EPISODE_STEPS
 from morphgym.morphology import MorphLike, Morphology
 from morphgym.workers import WorkerPool
 from optimize.errors import OptimizeError
+
+if TYPE_CHECKING:
+    from prism import Policy, PolicyEnsemble
 
 Mode = Literal["onboard", "privileged", "expert"]
 Backend = Literal["process", "ray"]
@@ -121,7 +125,7 @@ class EvalResult:
 
 
 def _run_batch(
-    policy_path: str | None,
+    policy_path: Any,
     mode: Mode,
     morph: tuple[float, ...],
     task: str,
@@ -157,11 +161,14 @@ def _run_batch(
         # One thread: with MuJoCo (or another worker) on the other core, torch's second OpenMP
         # thread stalls every op (a batch of 8 took 77–210 ms instead of 4 ms; docs/performance.md).
         torch.set_num_threads(1)
-        key = (policy_path, precision, weights)
-        policy = _POLICIES.get(key) or _POLICIES.setdefault(
-            key,
-            load_acting(policy_path, precision=precision, weights=weights),  # type: ignore[arg-type]
-        )
+        if isinstance(policy_path, str):
+            key = (policy_path, precision, weights)
+            policy = _POLICIES.get(key) or _POLICIES.setdefault(
+                key,
+                load_acting(policy_path, precision=precision, weights=weights),  # type: ignore[arg-type]
+            )
+        else:  # a loaded policy (evaluate checked its type), as loaded
+            policy = policy_path
     env_id = morphgym.ENV_IDS[task]
     image_size = image_size_for(image_size, policy)
     n = min(envs_per_worker, len(seeds))
@@ -325,7 +332,7 @@ EVAL_FIELDS = tuple(f.name for f in dataclasses.fields(EvalConfig))
 
 
 def evaluate(
-    policy: str | None,
+    policy: str | os.PathLike[str] | Policy | PolicyEnsemble | None,
     morph: MorphLike | None,
     task: str,
     episodes: int | None = None,
@@ -339,7 +346,10 @@ def evaluate(
 
     Args:
         policy: path of a PRISM run or checkpoint, or of a folder ``prism.write_ensemble`` made
-            (its members act together, ``prism.PolicyEnsemble``); ``None`` with ``mode="expert"``.
+            (its members act together, ``prism.PolicyEnsemble``); or a policy already loaded
+            (``prism.load_policy``, ``prism.load_acting``: a notebook's), which acts with the
+            precision and weights it was loaded with (and is copied into each worker);
+            ``None`` with ``mode="expert"``.
         morph: the design (``None`` is the human design).
         task: ``reach``, ``pick``, ``place`` or ``close``.
         episodes, seed: :class:`EvalConfig`'s, when given.
@@ -363,8 +373,7 @@ def evaluate(
         Morphology.human().to_array() if morph is None else Morphology.from_any(morph).to_array()
     )
     seeds = list(range(cfg.seed, cfg.seed + n))
-    path = None if policy is None else str(policy)
-    args = (path, mode, design, task)
+    args = (_policy_argument(policy, cfg), mode, design, task)
     calls = [
         (
             *args,
@@ -393,3 +402,24 @@ def evaluate(
         final=tuple(r[3] for r in rows),
         smallest=tuple(r[4] for r in rows),
     )
+
+
+def _policy_argument(policy: Any, cfg: EvalConfig) -> Any:
+    """``policy`` as the workers take it: a path as a string, a loaded policy as it is; any other
+    type is an error that names what ``evaluate`` accepts."""
+    if policy is None or isinstance(policy, str | os.PathLike):
+        return None if policy is None else os.fspath(policy)
+    from prism import Policy, PolicyEnsemble
+
+    if not isinstance(policy, Policy | PolicyEnsemble):
+        raise EvaluationError(
+            f"policy {type(policy).__name__} {policy!r:.80} is none of: a path (str or Path) of "
+            "a PRISM run, checkpoint or ensemble folder, a loaded prism.Policy or "
+            "prism.PolicyEnsemble, or None (the expert)"
+        )
+    if (cfg.precision, cfg.weights) != ("float32", "auto"):
+        raise EvaluationError(
+            f"precision {cfg.precision!r} and weights {cfg.weights!r} are a loaded policy's own: "
+            "pass them to prism.load_policy, or give evaluate the run's path"
+        )
+    return policy

@@ -1,6 +1,7 @@
 """A SIGKILLed ``magic`` command (an out-of-memory kill, a preempted job) leaves no process behind."""
 
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -100,3 +101,54 @@ def test_killed_run_leaves_no_worker(tmp_path):
     kill_leaves_nothing(
         "run --config tiny --collect.workers 2", tmp_path / "run", workers=2, depth=1
     )
+
+
+#: A notebook's first try: an env made, reset and stepped (it renders), then gymnasium's async
+#: vector env, whose default context forks the rendering parent.
+_NOTEBOOK = """
+import sys, time
+import gymnasium as gym
+import morphgym
+
+env = gym.make("MorphReach-v0", image_size=24)
+env.reset(seed=0)
+env.step(env.action_space.sample())
+vec = gym.make_vec("MorphReach-v0", num_envs=2, vectorization_mode="async", image_size=24)
+vec.reset(seed=0)
+vec.step(vec.action_space.sample())
+print("stepped", flush=True)
+time.sleep(600)
+"""
+
+
+def test_async_vector_env_after_a_render_steps_and_dies_with_its_parent():
+    """``gym.make_vec(..., vectorization_mode="async")`` after a render in the same process resets
+    and steps within seconds (it hung forever in llvmpipe's threads), and its forked workers exit
+    when that process is SIGKILLed."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _NOTEBOOK],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    sid = proc.pid
+    try:
+        assert proc.stdout is not None
+        deadline, out = time.time() + 60, b""
+        while b"stepped" not in out and time.time() < deadline and proc.poll() is None:
+            if select.select([proc.stdout], [], [], 0.2)[0]:
+                out += os.read(proc.stdout.fileno(), 1024)
+        assert b"stepped" in out, "the async vector env hung (or failed) after a render"
+        assert len(processes(sid)) >= 3  # the parent and its two env workers
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        killed = time.time()
+        while processes(sid) and time.time() - killed < GRACE_S:
+            time.sleep(0.2)
+        assert not processes(sid), f"still running after the kill: {processes(sid)}"
+    finally:
+        for pid in processes(sid):
+            os.kill(pid, signal.SIGKILL)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

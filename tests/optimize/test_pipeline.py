@@ -4,10 +4,11 @@ import json
 
 import h5py
 import numpy as np
+import pytest
 
 from morphgym.collect import CollectConfig, collect
 from morphgym.constants import MAX_EPISODE_STEPS
-from optimize.evaluate import evaluate
+from optimize.evaluate import EvaluationError, evaluate
 from prism import PRISMConfig, PrismDataset, Trainer, load_policy
 
 
@@ -31,6 +32,12 @@ def test_collect_train_evaluate(tmp_path):
     assert result.steps == (MAX_EPISODE_STEPS, MAX_EPISODE_STEPS)
     # no image size given: the one the policy was trained on (32), read back from the run
     assert evaluate(str(run), None, "pick", episodes=2, envs_per_worker=2) == result
+    # a notebook holds the loaded policy: the same episodes as its path
+    assert evaluate(policy, None, "pick", episodes=2, image_size=32, envs_per_worker=2) == result
+    with pytest.raises(EvaluationError, match=r"policy int 3 is none of: a path"):
+        evaluate(3, None, "pick", episodes=2)  # type: ignore[arg-type]
+    with pytest.raises(EvaluationError, match="are a loaded policy's own"):
+        evaluate(policy, None, "pick", episodes=2, precision="bfloat16")
     fast = evaluate(
         str(run), None, "pick", episodes=2, image_size=32, envs_per_worker=2, precision="bfloat16"
     )
