@@ -292,7 +292,8 @@ def collect(cfg: CollectConfig) -> dict[str, Any]:
     if versions:
         raise EnvConfigError(
             f"{cfg.out} holds shards of dataset format_version {versions}; this morphgym writes "
-            f"version {FORMAT_VERSION} (docs/dataset.md: version 2 added obs/privileged/ee_cmd). "
+            f"version {FORMAT_VERSION} (docs/dataset.md: version 2 added obs/privileged/ee_cmd, "
+            "3 obs_final). "
             "Collect into another --out, or delete the folder to collect it again."
         )
     _forget_trimmed(cfg, done)

@@ -34,6 +34,9 @@ class Episode:
         self.qpos: list[np.ndarray] = []
         self.qvel: list[np.ndarray] = []
         self.executed: list[np.ndarray] = []
+        #: the observation after the last action (``obs_final``, format 3); None where the
+        #: episode is no trajectory (``magic perturb``'s unrelated states)
+        self.final: dict[str, Any] | None = None
         self.success = False
         self.source = "expert"  # how the episode was made: SOURCES
 
@@ -85,22 +88,16 @@ def write_shard(
         data = f.create_group("data")
         for i, ep in enumerate(episodes):
             g = data.create_group(f"demo_{i}")
-            images = np.stack(ep.images)  # (T, H, W, 3) uint8
-            g.create_dataset(
-                "obs/image",
-                data=images,
-                chunks=(1, *images.shape[1:]),
-                compression="gzip",
-                compression_opts=1,
-                shuffle=True,
-            )
-            g.create_dataset("obs/goal", data=np.stack(ep.goal).astype(np.float32))
-            g.create_dataset("obs/task", data=np.stack(ep.task_onehot).astype(np.float32))
-            g.create_dataset("obs/morph", data=np.stack(ep.morph_obs).astype(np.float32))
-            for k in PRIVILEGED_KEYS:
-                g.create_dataset(
-                    f"obs/privileged/{k}", data=np.stack(ep.privileged[k]).astype(np.float32)
-                )
+            steps = {
+                "image": np.stack(ep.images),  # (T, H, W, 3) uint8
+                "goal": np.stack(ep.goal),
+                "task": np.stack(ep.task_onehot),
+                "morph": np.stack(ep.morph_obs),
+                "privileged": {k: np.stack(ep.privileged[k]) for k in PRIVILEGED_KEYS},
+            }
+            _write_observation(g, "obs", steps)
+            if ep.final is not None:  # one step in the layout of obs: (1, …)
+                _write_observation(g, "obs_final", _one_step(ep.final))
             g.create_dataset("actions", data=np.stack(ep.actions).astype(np.float32))
             g.create_dataset("qpos", data=np.stack(ep.qpos).astype(np.float64))
             g.create_dataset("qvel", data=np.stack(ep.qvel).astype(np.float64))
@@ -114,6 +111,56 @@ def write_shard(
             g.attrs["mjcf_sha1"] = ep.mjcf_sha1
             g.attrs["source"] = ep.source
     os.replace(tmp, path)
+
+
+_PARTS = ("image", "goal", "task", "morph")  # the observation's entries besides privileged
+
+
+def _one_step(obs: dict[str, Any]) -> dict[str, Any]:
+    """An observation as a stack of one step: each entry (1, …)."""
+    out: dict[str, Any] = {key: np.asarray(obs[key])[None] for key in _PARTS}
+    out["privileged"] = {k: np.asarray(obs["privileged"][k])[None] for k in PRIVILEGED_KEYS}
+    return out
+
+
+def _write_observation(g: h5py.Group, prefix: str, obs: dict[str, Any]) -> None:
+    """Observations (a leading axis over steps) as ``prefix/image``, ``prefix/goal``, …: images
+    one frame per gzip chunk, the low-dimensional parts float32."""
+    images = np.asarray(obs["image"], dtype=np.uint8)
+    g.create_dataset(
+        f"{prefix}/image",
+        data=images,
+        chunks=(1, *images.shape[1:]),
+        compression="gzip",
+        compression_opts=1,
+        shuffle=True,
+    )
+    for key in _PARTS[1:]:
+        g.create_dataset(f"{prefix}/{key}", data=np.asarray(obs[key], dtype=np.float32))
+    for k in PRIVILEGED_KEYS:
+        g.create_dataset(
+            f"{prefix}/privileged/{k}", data=np.asarray(obs["privileged"][k], dtype=np.float32)
+        )
+
+
+def read_observations(group: h5py.Group, final: bool = False) -> dict[str, Any]:
+    """An episode's observations as the env's observation dict, each entry with a leading axis
+    over steps: the T observations before each action, or with ``final`` the T + 1 that add the
+    one after the last action (``obs_final``, format 3).
+
+    Raises:
+        KeyError: ``final`` and the episode has no ``obs_final`` (format 2, or no trajectory).
+    """
+    prefixes = ("obs", "obs_final") if final else ("obs",)
+    if final and "obs_final" not in group:
+        raise KeyError(f"{group.name} has no obs_final (dataset format 2, or no trajectory)")
+
+    def read(key: str) -> np.ndarray:
+        return np.concatenate([group[f"{prefix}/{key}"][()] for prefix in prefixes])
+
+    obs: dict[str, Any] = {key: read(key) for key in _PARTS}
+    obs["privileged"] = {k: read(f"privileged/{k}") for k in PRIVILEGED_KEYS}
+    return obs
 
 
 def read_shard_attrs(path: Path) -> dict[str, Any]:

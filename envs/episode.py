@@ -110,7 +110,8 @@ def record_episode(
     """One :func:`rollout` recorded as the dataset holds it (``morphgym.dataset.Episode``).
 
     Each step records the observation, ``label``'s label, qpos and qvel before the step, and the
-    executed action where ``label`` gives one.
+    executed action where ``label`` gives one; the episode's ``final`` is the observation the last
+    step returned (the reset's when no step was taken), so it holds T + 1 observations.
 
     Args:
         env, seed, expert, max_steps: :func:`rollout`'s.
@@ -125,13 +126,19 @@ def record_episode(
         begun.append(
             Episode(u.task_name, seed, u.morph.to_array(), mjcf_sha1(u.morph, u.task_name))
         )
+        begun[0].final = obs
 
     def act(obs: Obs) -> np.ndarray:
         action, executed = label(obs)
         begun[0].add(obs, action, u.data.qpos, u.data.qvel, executed)
         return action if executed is None else executed
 
-    result = rollout(env, act, seed, expert=expert, on_reset=begin, max_steps=max_steps)
+    def after(obs: Obs, action: np.ndarray, reward: float, info: dict[str, Any]) -> None:
+        begun[0].final = obs
+
+    result = rollout(
+        env, act, seed, expert=expert, on_reset=begin, on_step=after, max_steps=max_steps
+    )
     episode = begun[0]
     episode.source = source
     episode.success = result.success

@@ -32,6 +32,7 @@ class TaskSpec:
     task_class: type[Task]  # initial state and success criterion
     expert_class: type[Expert]  # the scripted expert that demonstrates it
     paper_episodes: int  # the paper's evaluation episodes per design
+    instruction: str  # the task in words: a LeRobot export's task string (morphgym.export)
 
     def __post_init__(self) -> None:
         # The Task classes carry their own name and index (env.py reads them); they must agree.
@@ -44,11 +45,23 @@ class TaskSpec:
 
 #: The four sub-tasks, row i at one-hot index i. Every other task list derives from this one.
 TASK_TABLE: tuple[TaskSpec, ...] = (
-    TaskSpec("reach", 0, "MorphReach-v0", ReachTask, ReachExpert, paper_episodes=500),
-    TaskSpec("pick", 1, "MorphPick-v0", PickTask, PickExpert, paper_episodes=200),
-    TaskSpec("place", 2, "MorphPlace-v0", PlaceTask, PlaceExpert, paper_episodes=200),
-    TaskSpec("close", 3, "MorphClose-v0", CloseTask, CloseExpert, paper_episodes=200),
-)
+    TaskSpec(
+        "reach", 0, "MorphReach-v0", ReachTask, ReachExpert,
+        paper_episodes=500, instruction="reach the goal pose",
+    ),
+    TaskSpec(
+        "pick", 1, "MorphPick-v0", PickTask, PickExpert,
+        paper_episodes=200, instruction="pick up the cube",
+    ),
+    TaskSpec(
+        "place", 2, "MorphPlace-v0", PlaceTask, PlaceExpert,
+        paper_episodes=200, instruction="place the cube in the open cabinet",
+    ),
+    TaskSpec(
+        "close", 3, "MorphClose-v0", CloseTask, CloseExpert,
+        paper_episodes=200, instruction="close the cabinet door",
+    ),
+)  # fmt: skip
 if [spec.index for spec in TASK_TABLE] != list(range(len(TASK_TABLE))):
     raise EnvConfigError(
         f"task indices {[s.index for s in TASK_TABLE]} are not the rows' positions"

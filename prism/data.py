@@ -31,7 +31,7 @@ from prism.schema import (
     ACTION_QUAT,
     ACTION_XYZ,
     DATASET_FORMAT,
-    DATASET_FORMAT_VERSION,
+    DATASET_FORMAT_VERSIONS,
     LOWDIM_WIDTHS,
     PRIVILEGED_KEYS,
     privileged_columns,
@@ -115,11 +115,11 @@ def _check_root(f: h5py.File, path: Path) -> int:
     if fmt != DATASET_FORMAT:
         raise DatasetError(f"{path}: format attribute is {fmt!r}, expected {DATASET_FORMAT!r}")
     version = _attribute(f, "format_version")
-    if version != DATASET_FORMAT_VERSION:
+    if version not in DATASET_FORMAT_VERSIONS:
         raise DatasetError(
             f"{path}: format_version {version!r} is not supported; this reader reads version "
-            f"{DATASET_FORMAT_VERSION} (docs/dataset.md; version 2 added obs/privileged/ee_cmd): "
-            "collect the data again with this morphgym"
+            f"{' or '.join(map(str, DATASET_FORMAT_VERSIONS))} (docs/dataset.md; version 2 added "
+            "obs/privileged/ee_cmd): collect the data again with this morphgym"
         )
     size = _attribute(f, "image_size")
     if not isinstance(size, int) or size < 1:

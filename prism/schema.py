@@ -14,8 +14,10 @@ from prism.errors import ObservationError
 DATASET_FORMAT = "morphgym-dataset"
 """Value of the `format` root attribute of every dataset file."""
 
-DATASET_FORMAT_VERSION = 2  # 2: privileged ee_cmd
-"""The only `format_version` this reader understands."""
+DATASET_FORMAT_VERSION = 3  # 2: privileged ee_cmd; 3: obs_final
+"""The `format_version` morphgym writes now (`morphgym.schema.FORMAT_VERSION`)."""
+DATASET_FORMAT_VERSIONS = (2, 3)
+"""The versions this reader reads, alike: 3 only adds `obs_final`, which training does not read."""
 
 TASKS = ("reach", "pick", "place", "close")
 """Task names in the order of the one-hot `task` observation."""

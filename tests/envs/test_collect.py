@@ -113,7 +113,7 @@ def test_folder_of_an_older_format_is_refused(tmp_path):
     shard = shard_paths(tmp_path)[0]
     with h5py.File(shard, "a") as f:
         f.attrs["format_version"] = 1
-    with pytest.raises(ValueError, match=r"format_version \[1\].*writes version 2.*another --out"):
+    with pytest.raises(ValueError, match=r"format_version \[1\].*writes version 3.*another --out"):
         collect(small(tmp_path, episodes=2))
 
 

@@ -39,7 +39,7 @@ def test_task_classes_agree_with_their_rows():
 def test_a_row_at_the_wrong_index_is_refused():
     """A row whose task class sits at another index raises EnvConfigError."""
     with pytest.raises(EnvConfigError, match="PickTask"):
-        TaskSpec("pick", 0, "MorphPick-v0", PickTask, PickExpert, paper_episodes=200)
+        TaskSpec("pick", 0, "MorphPick-v0", PickTask, PickExpert, 200, "pick")
 
 
 def test_derived_lists_equal_the_table():
@@ -81,11 +81,12 @@ def test_prism_schema_has_the_env_privileged_table():
 
 def test_prism_schema_has_the_dataset_format():
     """prism reads the format name and version that morphgym's writer stamps on every file."""
-    from morphgym.schema import FORMAT, FORMAT_VERSION
+    from morphgym.schema import FORMAT, FORMAT_VERSION, READ_VERSIONS
     from prism import schema
 
     assert (schema.DATASET_FORMAT, schema.DATASET_FORMAT_VERSION) == (FORMAT, FORMAT_VERSION)
-    assert (FORMAT, FORMAT_VERSION) == ("morphgym-dataset", 2)  # docs/dataset.md's title
+    assert (FORMAT, FORMAT_VERSION) == ("morphgym-dataset", 3)  # docs/dataset.md's title
+    assert schema.DATASET_FORMAT_VERSIONS == READ_VERSIONS  # both read formats 2 and 3
 
 
 def test_old_modules_still_export_the_schema():
