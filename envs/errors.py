@@ -17,3 +17,7 @@ class EnvConfigError(MorphgymError, ValueError):
 
 class ActionError(MorphgymError, ValueError):
     """An action of the wrong shape or with NaN/inf entries."""
+
+
+class ExportError(MorphgymError, ValueError):
+    """An export refused: no dataset to read, a format it cannot hold, or an output in the way."""

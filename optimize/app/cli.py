@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "main",
         "expert-labelled states near each reach demonstration (DART without rollouts)",
     ),
+    "export": ("morphgym.export", "main", "a dataset as a LeRobot (v3.0) or Minari dataset"),
     "train": ("prism.cli", "train_main", "train a PRISM policy on a collected dataset"),
     "dagger": ("optimize.app.dagger", "main", "DAgger rounds: roll out a policy, relabel, retrain"),
     "optimize": ("optimize.search", "main", "search link lengths with the policy as surrogate"),
