@@ -8,10 +8,10 @@ episode's range (``RunningQuantileStats``, fed the episode as one batch); an ima
 statistics are per channel over a sample of the episode's frames (``sample_indices``), scaled to
 [0, 1], of shape (3, 1, 1), with ``count`` the number of frames sampled. Across episodes the mean
 and std are pooled exactly, weighted by count; quantiles cannot be pooled, so the aggregate keeps
-the envelope: the smallest episode value of q01, q10, q50 and the largest of q90, q99 (lerobot
-main since #3804; 0.6.1 and older averaged them weighted by count, which no reader relies on).
-Inputs are promoted to at least float32 before squaring, as lerobot does since 0.6 (0.4 squared
-uint8 images in uint8 and wrapped around).
+the envelope: the smallest episode value of q01, q10, q50 and the largest of q90, q99 (lerobot's
+main branch since its PR #3804; 0.6.1 and older averaged them weighted by count). Inputs are
+promoted to at least float32 before squaring, as lerobot 0.6.1 does (0.4.4 and 0.5.0 squared uint8
+images in uint8, which wraps around).
 """
 
 from __future__ import annotations

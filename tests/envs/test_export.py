@@ -190,7 +190,10 @@ def test_lerobot_video_export(source, episodes, codec, tmp_path):
     assert info["features"]["observation.images.onboard"]["info"]["video.fps"] == 20
     path = out / "videos" / "observation.images.onboard" / "chunk-000" / "file-000.mp4"
     with av.open(str(path)) as container:
-        frames = np.stack([f.to_ndarray(format="rgb24") for f in container.decode(video=0)])
+        decoded = list(container.decode(video=0))
+    frames = np.stack([f.to_ndarray(format="rgb24") for f in decoded])
+    # lerobot seeks frames by timestamp within 1e-4 s: frame i sits at i / fps exactly
+    assert [float(f.pts * f.time_base) for f in decoded] == [i / 20 for i in range(len(decoded))]
     source_frames = np.concatenate([ep["obs"]["image"] for ep in episodes])
     assert frames.shape == source_frames.shape
     assert np.abs(frames.astype(float) - source_frames).mean() < 12  # lossy, but the same images
