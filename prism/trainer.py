@@ -2,7 +2,8 @@
 
 A run reads top to bottom in `Trainer.fit`: statistics (computed, or restored with the checkpoint),
 model and Adam, the step-indexed sampler, then the loop: prepare the batch → augment the images →
-encode → losses of the regime → step → log / evaluate / checkpoint.
+encode → losses of the regime → step → log / evaluate / checkpoint. Under `torchrun` each process
+trains on its share of every batch and rank 0 alone writes (`prism.distributed`).
 """
 
 from __future__ import annotations
@@ -22,10 +23,10 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from prism.augment import augment_images
 from prism.checkpoint import CHECKPOINT_NAME, Checkpoint, load_checkpoint, save_checkpoint
 from prism.config import PRISMConfig
 from prism.data import PrismDataset, StepBatchSampler, hold_frames, with_target_rotation
+from prism.distributed import Distributed, RankBatches
 from prism.errors import ConfigError, DatasetError
 from prism.losses import align_loss, alignment_distance, bc_loss
 from prism.model import MagicModel, build_model
@@ -161,8 +162,9 @@ class MetricsLog:
             f.write(json.dumps(record) + "\n")
 
 
-def default_threads(num_workers: int) -> int:
-    """torch threads that leave a core to each DataLoader worker (at least 1).
+def default_threads(num_workers: int, processes: int = 1) -> int:
+    """torch threads that leave a core to each DataLoader worker (at least 1), of this process's
+    share of the cores when `processes` training processes run on this machine (torchrun).
 
     Two workers and torch's default of one thread per core oversubscribe a 2-core CPU: the OpenMP
     threads then wait on each other. With one busy process beside the run, 2 threads trained at
@@ -170,7 +172,7 @@ def default_threads(num_workers: int) -> int:
     (docs/performance.md, "Training threads").
     """
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return max(1, (cores or 1) - num_workers)
+    return max(1, (cores or 1) // max(1, processes) - num_workers)
 
 
 class Trainer:
@@ -184,7 +186,8 @@ class Trainer:
         if not isinstance(cfg, PRISMConfig):
             raise ConfigError(f"Trainer needs a PRISMConfig, got {type(cfg).__name__}")
         self.cfg = cfg
-        self.device = resolve_device(cfg.device)
+        self.dist = Distributed.from_environment()
+        self.device = resolve_device(self.dist.device_name(cfg.device))
 
     def stage(self, step: int) -> Stage:
         """What step `step` (1-based) trains."""
@@ -212,16 +215,25 @@ class Trainer:
                 the run being resumed.
             DatasetError: the dataset does not fit the regime or the resumed statistics.
             CheckpointError: the checkpoint to resume is truncated or foreign.
+
+        Under `torchrun` (WORLD_SIZE > 1) every rank calls `fit` with the same arguments; rank 0
+        alone writes the run folder and calls `eval_fn`, and every rank returns the same policy.
         """
         if eval_every < 0:
             raise ConfigError(f"eval_every={eval_every} must be >= 0")
+        self.dist.open_group(self.device)
+        main = self.dist.is_main  # rank 0 writes; the others only read
         if not isinstance(dataset, PrismDataset):
             dataset = PrismDataset(dataset, load_images=self.cfg.uses_onboard)
         # samples carry the next actions of their episode (gathered per batch) for a chunked head
         dataset = dataset.with_action_chunk(self.cfg.model.action_chunk)
-        torch.set_num_threads(self.cfg.num_threads or default_threads(self.cfg.num_workers))
+        processes = self.dist.local_world_size
+        torch.set_num_threads(
+            self.cfg.num_threads or default_threads(self.cfg.num_workers, processes)
+        )
         out = self.cfg.out
-        out.mkdir(parents=True, exist_ok=True)
+        if main:
+            out.mkdir(parents=True, exist_ok=True)
         resumed: Checkpoint | None = None
         if (out / CHECKPOINT_NAME).exists():
             if not self.cfg.resume:
@@ -252,8 +264,10 @@ class Trainer:
                 f"the dataset's images are {dataset.image_size} px; the run was trained on "
                 f"{stats.image_size} px"
             )
-        (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
-        stats.save(out / "stats.json")
+        rows = self.dist.share(cfg.batch_size)  # checked before anything is written
+        if main:
+            (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
+            stats.save(out / "stats.json")
 
         torch.manual_seed(cfg.seed)
         model = build_model(cfg.model, stats, self.device)
@@ -270,24 +284,29 @@ class Trainer:
             model.load_state_dict(resumed.model)
             optimizer.load_state_dict(resumed.optimizer)
             start = resumed.step
+        self.dist.broadcast_parameters(model)
         ema = averaged_copy(model) if cfg.ema_decay else None
         if ema is not None and resumed is not None and resumed.ema is not None:
             ema.load_state_dict(resumed.ema)
         policy = Policy(ema if ema is not None else model, cfg, start)
-        log = MetricsLog(out / "metrics.jsonl", keep_until=start)
+        log = MetricsLog(out / "metrics.jsonl", keep_until=start) if main else None
+        sampler: torch.utils.data.Sampler[np.ndarray] = StepBatchSampler(
+            len(dataset),
+            cfg.batch_size,
+            cfg.seed,
+            start,
+            cfg.steps,
+            weights=None
+            if cfg.hold_weight == 1.0
+            else np.where(hold_frames(dataset.lowdim["action"]), cfg.hold_weight, 1.0),
+        )
+        if self.dist.enabled:  # every rank draws the global batch and keeps its own rows
+            sampler = RankBatches(sampler, rows)
+        share = self.dist.weight(cfg.batch_size)  # 1.0 with one process
         loader = torch.utils.data.DataLoader(
             dataset,
             batch_size=None,
-            sampler=StepBatchSampler(
-                len(dataset),
-                cfg.batch_size,
-                cfg.seed,
-                start,
-                cfg.steps,
-                weights=None
-                if cfg.hold_weight == 1.0
-                else np.where(hold_frames(dataset.lowdim["action"]), cfg.hold_weight, 1.0),
-            ),
+            sampler=sampler,
             num_workers=cfg.num_workers,
             pin_memory=self.device.type == "cuda",
             prefetch_factor=4 if cfg.num_workers else None,
@@ -295,14 +314,15 @@ class Trainer:
         generator = torch.Generator(device=self.device)
         sums: dict[str, torch.Tensor] = {}
         window_start, window_steps, started = time.perf_counter(), 0, time.perf_counter()
-        if cfg.progress:
+        if cfg.progress and main:
+            where = f", {self.dist.world_size} processes" if self.dist.enabled else ""
             print(
                 f"prism: regime {cfg.regime}, {len(dataset)} samples in {dataset.num_episodes} "
                 f"episodes, {sum(p.numel() for p in model.parameters()):,} parameters, "
-                f"device {self.device}, run folder {out}",
+                f"device {self.device}{where}, run folder {out}",
                 file=sys.stderr,
             )
-        bar = tqdm(total=cfg.steps, initial=start, disable=not cfg.progress, unit="step")
+        bar = tqdm(total=cfg.steps, initial=start, disable=not (cfg.progress and main), unit="step")
         model.train()
         for step, batch in enumerate(loader, start=start + 1):
             stage = self.stage(step)
@@ -311,6 +331,7 @@ class Trainer:
             loss = self._total(terms, stage)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
+            self.dist.average_gradients(model.parameters(), cfg.batch_size)
             for group in optimizer.param_groups:
                 group["lr"] = learning_rate(cfg, step)
             optimizer.step()
@@ -318,28 +339,33 @@ class Trainer:
                 update_average(ema, model, ema_decay(cfg.ema_decay, step))
 
             for key, value in {"loss": loss, **terms}.items():
-                sums[key] = sums.get(key, 0.0) + value.detach().float()
+                # this rank's share of the batch's mean (× 1.0, exact, with one process)
+                sums[key] = sums.get(key, 0.0) + value.detach().float() * share
             window_steps += 1
             bar.update(1)
             if step % cfg.log_every == 0 or step == cfg.steps:
+                sums = self.dist.sum_values(sums)  # the batch's means, as with one process
                 now = time.perf_counter()
                 record: dict[str, Any] = {"step": step, "stage": stage}
                 record.update({k: v.item() / window_steps for k, v in sums.items()})
                 record["samples_per_s"] = window_steps * cfg.batch_size / (now - window_start)
                 record["time_s"] = now - started
-                log.write(record)
+                if log is not None:
+                    log.write(record)
                 bar.set_postfix(loss=f"{record['loss']:.4f}", sps=f"{record['samples_per_s']:.0f}")
                 sums, window_start, window_steps = {}, now, 0
-            if eval_fn is not None and eval_every and step % eval_every == 0:
+            if log is not None and eval_fn is not None and eval_every and step % eval_every == 0:
                 policy.step = step
                 log.write({"step": step, **self._evaluate(eval_fn, policy, step)})
             # a kept copy at each snapshot step, then the run's checkpoint: a run killed between
             # the two resumes from before the step and writes the copy again
             paths = []
-            if cfg.snapshot_every and step % cfg.snapshot_every == 0:
+            if main and cfg.snapshot_every and step % cfg.snapshot_every == 0:
                 paths.append(snapshot_folder(out, step) / CHECKPOINT_NAME)
                 paths[-1].parent.mkdir(parents=True, exist_ok=True)
-            if (cfg.checkpoint_every and step % cfg.checkpoint_every == 0) or step == cfg.steps:
+            if main and (
+                (cfg.checkpoint_every and step % cfg.checkpoint_every == 0) or step == cfg.steps
+            ):
                 paths.append(out / CHECKPOINT_NAME)
             for path in paths:
                 save_checkpoint(
@@ -354,6 +380,7 @@ class Trainer:
                     ),
                 )
         bar.close()
+        self.dist.barrier()  # no rank returns before rank 0's last checkpoint is on disk
         model.eval()
         policy.step = max(start, cfg.steps)
         return policy
@@ -383,7 +410,10 @@ class Trainer:
             batch = with_target_rotation(dict(batch))
         inputs = model.prepare(batch)
         if onboard:
-            inputs["image"] = augment_images(inputs["image"], cfg.augment, generator)
+            # with several processes: this rank's rows, drawn as within the whole batch
+            inputs["image"] = self.dist.augment(
+                inputs["image"], cfg.augment, generator, cfg.batch_size
+            )
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=use_amp):
             with torch.set_grad_enabled(not frozen):
                 z_m = model.encode_morph(inputs)
