@@ -206,6 +206,7 @@ def two_processes(data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     started = time.perf_counter()
     done = torchrun("fit", data, root)
     assert done.returncode == 0, done.stderr[-4000:]
+    (root / "torchrun.log").write_text(done.stderr)
     print(f"two processes: {time.perf_counter() - started:.1f} s for {len(cases(root))} runs")
     return root
 
@@ -271,12 +272,14 @@ def test_gradients_are_the_mean_over_the_global_batch(data: Path, two_processes:
 
 
 def test_only_rank_0_writes(two_processes: Path) -> None:
-    """Each run folder holds the usual four files, written by rank 0 alone."""
+    """Each run folder holds the usual four files, written by rank 0 alone; of `magic train`'s
+    two runs (stop, resume) rank 0 alone reports."""
     runs = two_processes / "runs"
     assert {p.name for p in runs.iterdir()} == {*cases(runs), "stopped"}
     for run in runs.iterdir():
         assert {p.name for p in run.iterdir()} == RUN_FILES, run.name
     assert json.loads((two_processes / "rank1-writes.json").read_text()) == []
+    assert (two_processes / "torchrun.log").read_text().count("magic train: trained") == 2
 
 
 def test_stopped_run_resumes_through_magic_train(two_processes: Path) -> None:
