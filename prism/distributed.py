@@ -120,9 +120,9 @@ class Distributed:
         """Open the default process group (nccl on CUDA, gloo otherwise) unless one is open.
 
         It stays open for the next `fit` of this process and is closed at exit: closing it and
-        opening another at once can hang, because the new group reads the rank addresses the old
-        one left in torchrun's store under the same keys (seen: two fits in a row, the ranks
-        leaving the first at different times).
+        opening another at once hung (two fits in a row, the ranks leaving the first at different
+        times), likely because the new group reads the rank addresses the old one left in
+        torchrun's store under the same keys.
         """
         if not self.enabled or dist.is_initialized():
             return
