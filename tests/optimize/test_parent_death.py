@@ -65,19 +65,30 @@ def kill_leaves_nothing(
             assert time.time() < deadline, f"no {workers} workers at depth {depth} in {timeout} s"
             time.sleep(0.2)
         time.sleep(1.0)  # the workers at work, past their initializer
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait()
-        killed = time.time()
-        while processes(sid) and time.time() - killed < GRACE_S:
-            time.sleep(0.2)
-        left = processes(sid)
-        assert not left, f"{time.time() - killed:.0f} s after the kill, still running: {left}"
+        kill_and_expect_nothing_left(proc)
     finally:
-        for pid in processes(sid):
-            os.kill(pid, signal.SIGKILL)
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        clean_up(proc)
+
+
+def kill_and_expect_nothing_left(proc: subprocess.Popen) -> None:
+    """SIGKILLs ``proc`` alone (started with its own session) and asserts that its session is
+    empty within GRACE_S."""
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    killed = time.time()
+    while processes(proc.pid) and time.time() - killed < GRACE_S:
+        time.sleep(0.2)
+    left = processes(proc.pid)
+    assert not left, f"{time.time() - killed:.0f} s after the kill, still running: {left}"
+
+
+def clean_up(proc: subprocess.Popen) -> None:
+    """Kills whatever of ``proc``'s session a failed test left running."""
+    for pid in processes(proc.pid):
+        os.kill(pid, signal.SIGKILL)
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
 
 
 def test_killed_collect_leaves_no_worker(tmp_path):
@@ -129,9 +140,8 @@ def test_async_vector_env_after_a_render_steps_and_dies_with_its_parent():
         [sys.executable, "-c", _NOTEBOOK],
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
-        start_new_session=True,
+        start_new_session=True,  # session id = its pid
     )
-    sid = proc.pid
     try:
         assert proc.stdout is not None
         deadline, out = time.time() + 60, b""
@@ -139,16 +149,7 @@ def test_async_vector_env_after_a_render_steps_and_dies_with_its_parent():
             if select.select([proc.stdout], [], [], 0.2)[0]:
                 out += os.read(proc.stdout.fileno(), 1024)
         assert b"stepped" in out, "the async vector env hung (or failed) after a render"
-        assert len(processes(sid)) >= 3  # the parent and its two env workers
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait()
-        killed = time.time()
-        while processes(sid) and time.time() - killed < GRACE_S:
-            time.sleep(0.2)
-        assert not processes(sid), f"still running after the kill: {processes(sid)}"
+        assert len(processes(proc.pid)) >= 3  # the parent and its two env workers
+        kill_and_expect_nothing_left(proc)
     finally:
-        for pid in processes(sid):
-            os.kill(pid, signal.SIGKILL)
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        clean_up(proc)
