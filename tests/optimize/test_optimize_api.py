@@ -1,4 +1,4 @@
-"""The public names of optimize and optimize.app: loaded on first use; submodules are modules."""
+"""The public names of optimize: loaded on first use; submodules are modules."""
 
 import subprocess
 import sys
@@ -7,15 +7,11 @@ import optimize
 
 
 def test_every_public_name_resolves():
-    """Each name in optimize.__all__ and optimize.app.__all__ is an attribute of its package."""
-    import optimize.app
-
+    """Each name in optimize.__all__ is an attribute of the package."""
     assert {"EvalConfig", "SearchConfig", "write_report", "wilson_interval"} <= set(
         optimize.__all__
     )
-    assert {"RunConfig", "PRESETS", "run"} <= set(optimize.app.__all__)
     assert [n for n in optimize.__all__ if not hasattr(optimize, n)] == []
-    assert [n for n in optimize.app.__all__ if not hasattr(optimize.app, n)] == []
 
 
 def test_import_loads_no_heavy_module():
