@@ -76,7 +76,9 @@ def __getattr__(name: str) -> Any:
         return value
     try:  # a submodule not imported yet: optimize.search, optimize.app, ...
         return importlib.import_module(f"{__name__}.{name}")
-    except ModuleNotFoundError:
+    except ModuleNotFoundError as exc:
+        if exc.name != f"{__name__}.{name}":  # the submodule exists; something it imports not
+            raise
         raise AttributeError(f"module 'optimize' has no attribute {name!r}") from None
 
 
