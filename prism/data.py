@@ -1,10 +1,12 @@
 """Reading the demonstration dataset (`docs/dataset.md`) for training.
 
 `PrismDataset` gives random access to every step of every episode of any number of HDF5 shards.
-The low-dimensional arrays (≈ 250 bytes a step) are read into memory once, when the dataset is
+The low-dimensional arrays (272 bytes a step) are read into memory once, when the dataset is
 built: the statistics need them anyway, and a batch of them is then one fancy-indexing gather.
 Images stay on disk and are read per sample from files each DataLoader worker opens lazily for
-itself (`cache_images=True` loads them into memory too, for small sets).
+itself (`cache_images=True` loads them into memory too, for small sets). The shapes are checked
+first, from the files' metadata, so a dataset that would not fit into memory is refused, naming
+the bytes, before anything is read (`memory_needed`, `available_memory`).
 
 Indexing with an int gives one sample, with a sequence of ints a whole batch: the `Trainer` hands a
 `StepBatchSampler` to a `DataLoader` with `batch_size=None`, so a worker builds a batch in one call.
@@ -14,7 +16,9 @@ gathered at batch time from the same in-memory arrays (`PrismDataset.chunk_rows`
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import itertools
 import os
 import re
 from collections.abc import Iterator, Sequence
@@ -25,6 +29,7 @@ import h5py
 import numpy as np
 import torch
 
+from prism.distributed import Distributed
 from prism.errors import ConfigError, DatasetError
 from prism.schema import (
     ACTION_DIM,
@@ -33,7 +38,7 @@ from prism.schema import (
     DATASET_FORMAT,
     DATASET_FORMAT_VERSIONS,
     LOWDIM_WIDTHS,
-    PRIVILEGED_KEYS,
+    PRIVILEGED_SIZES,
     privileged_columns,
 )
 from prism.stats import Statistics
@@ -50,13 +55,27 @@ Batch = dict[str, np.ndarray]
 
 _EPISODE = re.compile(r"^demo_(\d+)$")
 _WIDTHS = {**LOWDIM_WIDTHS, "action": ACTION_DIM}
-_LOWDIM_PATHS = {
-    "goal": ["obs/goal"],
-    "task": ["obs/task"],
-    "morph": ["obs/morph"],
-    "privileged": [f"obs/privileged/{key}" for key in PRIVILEGED_KEYS],
-    "action": ["actions"],
+#: Each in-memory array's HDF5 datasets with their widths, in the order of its columns.
+_LOWDIM_PARTS: dict[str, list[tuple[str, int]]] = {
+    "goal": [("obs/goal", LOWDIM_WIDTHS["goal"])],
+    "task": [("obs/task", LOWDIM_WIDTHS["task"])],
+    "morph": [("obs/morph", LOWDIM_WIDTHS["morph"])],
+    "privileged": [(f"obs/privileged/{key}", w) for key, w in PRIVILEGED_SIZES.items()],
+    "action": [("actions", ACTION_DIM)],
 }
+
+LOWDIM_BYTES = 4 * sum(_WIDTHS.values())
+"""Bytes a sample's low-dimensional arrays take in memory: 68 float32 (goal 7, task 4, morph 7,
+privileged 42, action 8), 272."""
+INDEX_BYTES = 16
+"""Bytes a sample's index takes: its episode and its step within it, int64 each."""
+STATISTICS_BYTES = 2 * 8 * max(_WIDTHS.values())
+"""Bytes a sample adds while `statistics()` runs: `Statistics.from_arrays` takes the moments of
+each array in float64, holding a copy of the widest one (privileged, 42) and its deviations at
+once (672); freed before training starts."""
+MEMORY_ENV = "PRISM_MEMORY_AVAILABLE"
+"""Environment variable: the bytes of memory a dataset may take, in place of what the machine
+reports (`available_memory`); for a smaller limit than the machine's, or to override a wrong one."""
 
 
 RELABELLED = "policy+expert-labels"
@@ -127,24 +146,22 @@ def _check_root(f: h5py.File, path: Path) -> int:
     return size
 
 
-def _read_episode(group: h5py.Group, where: str, size: int) -> tuple[int, dict[str, np.ndarray]]:
-    """Check an episode against the schema; return T and its low-dim arrays (T, width)."""
+def _check_episode(group: h5py.Group, where: str, size: int) -> int:
+    """Check an episode's datasets against the schema from their metadata alone; return T."""
     steps = _attribute(group, "num_steps")
     if not isinstance(steps, int) or steps < 0:
         raise DatasetError(f"{where}: num_steps attribute is {steps!r}, expected an int >= 0")
-    arrays: dict[str, np.ndarray] = {}
-    for name, paths in _LOWDIM_PATHS.items():
-        parts = []
-        for path in paths:
+    for name, parts in _LOWDIM_PARTS.items():
+        for path, width in parts:
             if path not in group:
                 raise DatasetError(f"{where}: dataset {path!r} is missing")
-            parts.append(np.asarray(group[path], dtype=np.float32))
-        arrays[name] = np.concatenate(parts, axis=-1) if len(parts) > 1 else parts[0]
-        if arrays[name].shape != (steps, _WIDTHS[name]):
-            raise DatasetError(
-                f"{where}: {name} has shape {arrays[name].shape}, expected ({steps}, "
-                f"{_WIDTHS[name]}) (num_steps = {steps})"
-            )
+            shape = group[path].shape
+            if shape != (steps, width):
+                label = name if len(parts) == 1 else path
+                raise DatasetError(
+                    f"{where}: {label} has shape {shape}, expected ({steps}, {width}) "
+                    f"(num_steps = {steps})"
+                )
     if "obs/image" not in group:
         raise DatasetError(f"{where}: dataset 'obs/image' is missing")
     image = group["obs/image"]
@@ -153,7 +170,100 @@ def _read_episode(group: h5py.Group, where: str, size: int) -> tuple[int, dict[s
             f"{where}: obs/image is {image.dtype} {image.shape}, expected uint8 "
             f"({steps}, {size}, {size}, 3)"
         )
-    return steps, arrays
+    return steps
+
+
+def _open(path: Path) -> h5py.File:
+    try:
+        return h5py.File(path, "r")
+    except OSError as err:
+        raise DatasetError(f"{path}: not a readable HDF5 file ({err})") from err
+
+
+def memory_needed(samples: int, image_size: int = 0, cache_images: bool = False) -> int:
+    """Peak bytes one process takes to hold `samples` steps and compute their statistics:
+    N · (`LOWDIM_BYTES` + `INDEX_BYTES` + `STATISTICS_BYTES`), plus N·H·W·3 with `cache_images`."""
+    image = 3 * image_size**2 if cache_images else 0
+    return samples * (LOWDIM_BYTES + INDEX_BYTES + STATISTICS_BYTES + image)
+
+
+_CGROUPS = (  # limit, usage, stat file, its page cache that can be dropped: cgroup v2, then v1
+    ("memory.max", "memory.current", "memory.stat", "inactive_file"),
+    ("memory/memory.limit_in_bytes", "memory/memory.usage_in_bytes", "memory/memory.stat",
+     "total_inactive_file"),
+)  # fmt: skip
+
+
+def available_memory() -> int | None:
+    """Bytes of memory a new dataset may take on this machine, None when unknown.
+
+    `PRISM_MEMORY_AVAILABLE` (`MEMORY_ENV`) when set; else the smaller of MemAvailable
+    (/proc/meminfo; `os.sysconf`'s free pages where there is none) and what the memory cgroup
+    still grants (its limit less its use without droppable page cache): in a container
+    MemAvailable is the host's, and the cgroup's limit is what kills.
+
+    Raises:
+        ConfigError: `PRISM_MEMORY_AVAILABLE` is not a whole number of bytes.
+    """
+    if raw := os.environ.get(MEMORY_ENV):
+        try:
+            return int(raw)
+        except ValueError:
+            raise ConfigError(f"{MEMORY_ENV}={raw!r} must be a whole number of bytes") from None
+    known = []
+    try:
+        info = dict(line.split(":", 1) for line in Path("/proc/meminfo").read_text().splitlines())
+        known.append(int(info["MemAvailable"].split()[0]) * 1024)  # kB
+    except (OSError, KeyError, ValueError):
+        with contextlib.suppress(AttributeError, ValueError, OSError):
+            known.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    root = Path("/sys/fs/cgroup")
+    for limit, usage, stat, cache in _CGROUPS:
+        try:  # no such files, or the limit "max": no limit of this layout
+            stats = dict(line.split() for line in (root / stat).read_text().splitlines())
+            used = int((root / usage).read_text()) - int(stats.get(cache, 0))
+            known.append(int((root / limit).read_text()) - used)
+            break
+        except (OSError, ValueError):
+            continue
+    return min(known) if known else None
+
+
+def human_bytes(count: float) -> str:
+    """`count` bytes with a binary unit: `1.5 GiB`."""
+    unit = 0
+    while abs(count) >= 1024 and unit < 4:
+        count, unit = count / 1024, unit + 1
+    return f"{count:.1f} {('B', 'KiB', 'MiB', 'GiB', 'TiB')[unit]}"
+
+
+def check_memory(
+    sources: Sequence[str | Path], samples: int, image_size: int, cache_images: bool
+) -> None:
+    """Refuse a dataset whose arrays would not fit into this machine's memory: `memory_needed`
+    for each of torchrun's `LOCAL_WORLD_SIZE` processes (each holds its own copy).
+
+    Raises:
+        DatasetError: the need exceeds `available_memory()`, naming the dataset, both figures
+            and what to do.
+    """
+    available = available_memory()
+    processes = Distributed.from_environment().local_world_size
+    needed = processes * memory_needed(samples, image_size, cache_images)
+    if available is None or needed <= available:
+        return
+    per = f"{LOWDIM_BYTES} B arrays + {INDEX_BYTES} B index + {STATISTICS_BYTES} B statistics"
+    per += f" + {3 * image_size**2} B cached image" if cache_images else ""
+    more = f" and {len(sources) - 3} more" if len(sources) > 3 else ""
+    copies = f"; {processes} processes on this machine, a copy each" if processes > 1 else ""
+    remedy = "train without cache_images (images stay on disk), " if cache_images else ""
+    raise DatasetError(
+        f"dataset {', '.join(map(str, sources[:3]))}{more}: {samples:,} samples need "
+        f"{human_bytes(needed)} ({needed:,} bytes) of memory ({per} a sample{copies}) but "
+        f"{human_bytes(available)} ({available:,} bytes) are available: {remedy}train on fewer "
+        "shards or folders, with fewer processes per machine, or on a machine with more memory "
+        f"({MEMORY_ENV}=<bytes> sets the available figure where the machine's is wrong)"
+    )
 
 
 def _check_chunk(action_chunk: object) -> None:
@@ -176,7 +286,8 @@ class PrismDataset(torch.utils.data.Dataset):
 
     Raises:
         DatasetError: a file or episode does not follow `docs/dataset.md`, the shards disagree on
-            the image size, or no step is left.
+            the image size, no step is left, or the arrays would not fit into memory
+            (`check_memory`; checked from the files' shapes before any array is read).
     """
 
     def __init__(
@@ -193,16 +304,11 @@ class PrismDataset(torch.utils.data.Dataset):
         self.files = dataset_files(source)
         self.load_images = load_images
         self.image_size = 0
-        self._episodes: list[tuple[int, str]] = []  # (file index, group path)
-        lowdim: dict[str, list[np.ndarray]] = {name: [] for name in _LOWDIM_PATHS}
+        self._episodes: list[tuple[int, str]] = []  # (file index, path of its images)
         lengths: list[int] = []
         trajectory: list[bool] = []  # per episode: its steps follow each other (`chunk_rows`)
-        for file_index, path in enumerate(self.files):
-            try:
-                f = h5py.File(path, "r")
-            except OSError as err:
-                raise DatasetError(f"{path}: not a readable HDF5 file ({err})") from err
-            with f:
+        for file_index, path in enumerate(self.files):  # shapes only: nothing is read yet
+            with _open(path) as f:
                 size = _check_root(f, path)
                 if self.image_size and size != self.image_size:
                     raise DatasetError(
@@ -216,18 +322,18 @@ class PrismDataset(torch.utils.data.Dataset):
                     relabelled = kind == RELABELLED
                     if successful_only and not relabelled and _attribute(group, "success") is False:
                         continue
-                    steps, arrays = _read_episode(group, f"{path}:/data/{name}", size)
+                    steps = _check_episode(group, f"{path}:/data/{name}", size)
                     if steps == 0:
                         continue
                     self._episodes.append((file_index, f"data/{name}/obs/image"))
                     lengths.append(steps)
                     trajectory.append(kind not in NOT_TRAJECTORIES)
-                    for key, value in arrays.items():
-                        lowdim[key].append(value)
         if not lengths:
             raise DatasetError(f"no (successful) step in {[str(p) for p in self.files]}")
-        # Low-dimensional arrays of all N samples: (N, width) float32 by key.
-        self.lowdim = {k: np.ascontiguousarray(np.concatenate(v)) for k, v in lowdim.items()}
+        sources = [source] if isinstance(source, str | Path) else list(source)
+        cached = cache_images and load_images
+        check_memory(sources, sum(lengths), self.image_size, cached)
+        self.lowdim = self._read_lowdim(lengths)  # (N, width) float32 by key
         self._episode_of = np.repeat(np.arange(len(lengths), dtype=np.int64), lengths)  # (N,)
         starts = np.cumsum([0, *lengths[:-1]])
         self._step_of = np.arange(len(self)) - np.repeat(starts, lengths)  # (N,)
@@ -237,9 +343,27 @@ class PrismDataset(torch.utils.data.Dataset):
         self._handles: dict[int, h5py.File] = {}
         self._images: dict[int, h5py.Dataset] = {}
         self._cache: np.ndarray | None = None
-        if cache_images and load_images:
+        if cached:
             self._cache = self._read_images(np.arange(len(self)))
             self._close()
+
+    def _read_lowdim(self, lengths: list[int]) -> dict[str, np.ndarray]:
+        """The episodes' (steps `lengths`) low-dimensional arrays, each episode read straight
+        into its rows of one (N, width) array: no second copy, so no peak above what is kept."""
+        lowdim = {key: np.empty((sum(lengths), w), np.float32) for key, w in _WIDTHS.items()}
+        rows = zip(self._episodes, np.cumsum([0, *lengths[:-1]]), lengths, strict=True)
+        for file_index, episodes in itertools.groupby(rows, key=lambda row: row[0][0]):
+            with _open(self.files[file_index]) as f:
+                for (_, image_path), start, steps in episodes:
+                    group = f[image_path.removesuffix("/obs/image")]
+                    for key, parts in _LOWDIM_PARTS.items():
+                        column = 0
+                        for path, width in parts:
+                            lowdim[key][start : start + steps, column : column + width] = group[
+                                path
+                            ]
+                            column += width
+        return lowdim
 
     @property
     def num_episodes(self) -> int:
