@@ -181,6 +181,17 @@ class MorphEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Any], dict[str, Any]]:
+        info = self.reset_state(seed=seed, options=options)
+        obs = self._observe()
+        self._last_obs = obs
+        return obs, info
+
+    def reset_state(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> dict[str, Any]:
+        """Everything :meth:`reset` does but the observation: the simulator state of a new
+        episode, settled. Returns the reset's info. The warp backend resets its worlds this way
+        (morphgym.warp) and renders them itself."""
         super().reset(seed=seed)
         options = dict(options or {})
         if "morph" in options:
@@ -202,9 +213,7 @@ class MorphEnv(gym.Env):
         self._warnings = self.data.warning.number.copy()
         self.controller.reset(self.data)
         self.data.ctrl[self.scene.arm_actuators] = self.controller.q_cmd
-        obs = self._observe()
-        self._last_obs = obs
-        return obs, {"is_success": False, "sim_unstable": False, "morph": self.morph.to_array()}
+        return {"is_success": False, "sim_unstable": False, "morph": self.morph.to_array()}
 
     def _check_action(self, action: Any) -> np.ndarray:
         try:

@@ -1,0 +1,343 @@
+"""``BatchedMorphEnv``: N worlds of one task on MuJoCo Warp, every world its own design.
+
+What runs where (docs/warp.md):
+
+- **on the device** (warp: a GPU, or warp's CPU device for tests): the physics of every world (25
+  substeps of 2 ms per env step), the commanded configuration's kinematics for the controller, and
+  the onboard camera of every world (ray cast, no shadows);
+- **batched on the host** (NumPy over worlds): the differential-IK step (:mod:`morphgym.warp.control`);
+- **per world on the host**, through a C-MuJoCo shadow of each world (a :class:`~morphgym.MorphEnv`
+  whose state is copied from the device after every step): the reset (the same seeded start as
+  ``MorphEnv.reset``, so world ``i`` reset with seed ``s + i`` starts where ``MorphEnv`` does with
+  seed ``s + i``), the task's success rule, the privileged state and the scripted experts — the
+  C backend's own code, not a re-implementation. This shadow is the host-side cost per world-step
+  that bounds the throughput on a GPU (``bench/gpu_check.sh`` measures it).
+
+The API is Gymnasium's ``VectorEnv`` (autoreset on the next step, gymnasium's default): ``reset``
+returns the batched observation dict (``image`` (N, S, S, 3) uint8, ``goal``, ``task``, ``morph``,
+``privileged`` entries with a leading N), ``step`` takes (N, 8) actions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from morphgym import constants as C
+from morphgym.env import ACTION_HIGH, ACTION_LOW, MorphEnv
+from morphgym.errors import ActionError, EnvConfigError
+from morphgym.mjcf import _check_task
+from morphgym.morphology import MorphLike, Morphology
+from morphgym.warp._import import mjw, wp
+from morphgym.warp.control import BatchedIK, quat_to_rotvec
+from morphgym.warp.model import DesignBatch
+
+#: What this backend records in a dataset's ``renderer`` attribute.
+RENDERER = "mujoco_warp-raycast"
+_IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+CONTACTS_PER_WORLD = 64  # contact slots per world on the device (the scene makes < 30)
+CONSTRAINTS_PER_WORLD = 512  # constraint rows per world (elliptic cones: ~4 per contact)
+
+
+def quat_mul_batch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, 4) Hamilton products a ⊗ b, wxyz."""
+    aw, ax, ay, az = a.T
+    bw, bx, by, bz = b.T
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=1,
+    )
+
+
+def shorten_batch(q: np.ndarray, max_angle: float) -> np.ndarray:
+    """(N, 4) unit quaternions with rotations above ``max_angle`` shortened to it (the shorter way)."""
+    q = np.where(q[:, :1] < 0, -q, q)
+    angle = 2.0 * np.arccos(np.clip(q[:, 0], -1.0, 1.0))
+    axis = q[:, 1:] / np.maximum(np.linalg.norm(q[:, 1:], axis=1, keepdims=True), 1e-12)
+    half = np.minimum(angle, max_angle)[:, None] / 2.0
+    short = np.concatenate([np.cos(half), np.sin(half) * axis], axis=1)
+    return np.where((angle > max_angle)[:, None], short, q)
+
+
+class BatchedMorphEnv(gym.vector.VectorEnv):
+    """``num_envs`` worlds of one task, each its own design, stepped together on MuJoCo Warp.
+
+    Args:
+        task: ``reach``, ``pick``, ``place`` or ``close``.
+        num_envs: number of worlds.
+        morph: every world's design: ``None`` (the human design), ``"random"`` (a new design drawn
+            at every reset of a world, from that world's seeded generator), one design for all, or
+            a sequence of ``num_envs`` designs (each a design or ``"random"``).
+        image_size: side of the square onboard image [px], as ``MorphEnv``.
+        device: warp device (``"cuda:0"``, ``"cpu"``); ``None`` is warp's default.
+        rotation_action: ``"delta"`` or ``"target"``, as ``MorphEnv``.
+        max_episode_steps: the time limit (200, the registered envs').
+    """
+
+    metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        task: str = "reach",
+        num_envs: int = 8,
+        morph: MorphLike | str | Sequence[MorphLike | str] | None = None,
+        image_size: int = 64,
+        device: str | None = None,
+        rotation_action: str = "delta",
+        max_episode_steps: int = C.MAX_EPISODE_STEPS,
+    ) -> None:
+        self.task_name = _check_task(task)
+        if (
+            isinstance(num_envs, bool)
+            or not isinstance(num_envs, (int, np.integer))
+            or num_envs < 1
+        ):
+            raise EnvConfigError(f"num_envs must be a positive int, got {num_envs!r}")
+        self.num_envs = int(num_envs)
+        per_world = _per_world_designs(morph, self.num_envs)
+        self.hosts = [
+            MorphEnv(task, morph=m, image_size=image_size, rotation_action=rotation_action)
+            for m in per_world
+        ]
+        host = self.hosts[0]
+        self.image_size = host.image_size
+        self.rotation_action = rotation_action
+        self.max_episode_steps = int(max_episode_steps)
+        self.single_observation_space = host.observation_space
+        self.single_action_space = host.action_space
+        self.observation_space = gym.vector.utils.batch_space(host.observation_space, self.num_envs)
+        self.action_space = gym.vector.utils.batch_space(host.action_space, self.num_envs)
+        self.device = device
+        self.batch = DesignBatch(task, self.num_envs, device)
+        scene = host.scene
+        self._arm_qpos, self._arm_act = scene.arm_qpos, scene.arm_actuators
+        self._finger_act, self._ee_site = scene.finger_actuators, scene.ee_site
+        template = self.batch.template
+        self._arm_jnt = np.array([template.joint(n).id for n in C.ARM_JOINT_NAMES])
+        self.ik = BatchedIK(host.controller.arm_lower, host.controller.arm_upper)
+        with wp.ScopedDevice(device):
+            sizes = {"nconmax": CONTACTS_PER_WORLD, "njmax": CONSTRAINTS_PER_WORLD}
+            self.data = mjw.make_data(template, nworld=self.num_envs, **sizes)
+            self._cmd = mjw.make_data(template, nworld=self.num_envs, **sizes)
+            self._render = mjw.create_render_context(
+                template,
+                nworld=self.num_envs,
+                cam_res=(self.image_size, self.image_size),
+                render_rgb=True,
+                render_depth=False,
+                cam_active=["onboard"],
+                use_shadows=False,
+                render_skybox=True,
+            )
+            self._rgb = wp.zeros((self.num_envs, self.image_size, self.image_size), dtype=wp.vec3)
+        self.q_cmd = np.zeros((self.num_envs, 7))
+        self.elapsed = np.zeros(self.num_envs, dtype=np.int64)
+        self._done = np.zeros(self.num_envs, dtype=bool)
+        self._onehot = np.eye(4, dtype=np.float32)[host.task.index]
+
+    # ------------------------------------------------------------------ device <-> host
+    def _upload(self, worlds: np.ndarray) -> None:
+        """Writes the host shadows' states of ``worlds`` into the device data."""
+        mask = np.zeros(self.num_envs, dtype=bool)
+        mask[worlds] = True
+        d = self.data
+        with wp.ScopedDevice(self.device):
+            mjw.reset_data(self.batch.model, d, reset=wp.array(mask, dtype=bool))
+            state = {
+                "qpos": d.qpos.numpy(),
+                "qvel": d.qvel.numpy(),
+                "ctrl": d.ctrl.numpy(),
+                "mocap_pos": d.mocap_pos.numpy(),
+                "mocap_quat": d.mocap_quat.numpy(),
+            }
+            for w in worlds:
+                for name, rows in state.items():
+                    rows[w] = getattr(self.hosts[w].data, name)
+            for name, rows in state.items():
+                getattr(d, name).assign(rows)
+            mjw.forward(self.batch.model, d)
+
+    def _download(self) -> dict[str, np.ndarray]:
+        d = self.data
+        return {"qpos": d.qpos.numpy(), "qvel": d.qvel.numpy()}
+
+    def _sync_hosts(self, state: dict[str, np.ndarray], worlds: np.ndarray) -> None:
+        """Copies the device state into the shadows of ``worlds`` and recomputes their kinematics
+        and contacts (what the success rules, the privileged state and the experts read)."""
+        for w in worlds:
+            host = self.hosts[w]
+            host.data.qpos[:] = state["qpos"][w]
+            host.data.qvel[:] = state["qvel"][w]
+            mujoco.mj_kinematics(host.model, host.data)
+            mujoco.mj_collision(host.model, host.data)
+            controller = host.controller
+            controller.q_cmd = self.q_cmd[w].copy()
+            controller.configuration.update(controller._ik_qpos(host.data.qpos, controller.q_cmd))
+
+    def _command_kinematics(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """ee position, ee quaternion (wxyz), joint anchors and axes of every world's commanded
+        arm."""
+        qpos = self.data.qpos.numpy()
+        qpos[:, self._arm_qpos] = self.q_cmd
+        with wp.ScopedDevice(self.device):
+            self._cmd.qpos.assign(qpos)
+            mjw.kinematics(self.batch.model, self._cmd)
+        ee = self._cmd.site_xpos.numpy()[:, self._ee_site].astype(np.float64)
+        quat = self._cmd.site_xquat.numpy()[:, self._ee_site].astype(np.float64)
+        anchors = self._cmd.xanchor.numpy()[:, self._arm_jnt].astype(np.float64)
+        axes = self._cmd.xaxis.numpy()[:, self._arm_jnt].astype(np.float64)
+        return ee, quat, anchors, axes
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(
+        self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Resets every world; world ``i`` with seed ``seed + i`` (or ``seed[i]``).
+        ``options={"morph": ...}`` switches designs as ``MorphEnv``'s option (one for all)."""
+        seeds = _world_seeds(seed, self.num_envs)
+        worlds = np.arange(self.num_envs)
+        self._reset_worlds(worlds, seeds, options)
+        self._done[:] = False
+        obs = self._observe(worlds)
+        info = {"is_success": np.zeros(self.num_envs, dtype=bool), "morph": self.morphs()}
+        return obs, info
+
+    def _reset_worlds(
+        self,
+        worlds: np.ndarray,
+        seeds: Sequence[int | None],
+        options: dict[str, Any] | None = None,
+    ) -> None:
+        for w, s in zip(worlds, seeds, strict=True):
+            self.hosts[w].reset_state(seed=s, options=options)
+            self.q_cmd[w] = self.hosts[w].controller.q_cmd
+        self.batch.set_designs(list(worlds), [self.hosts[w].morph for w in worlds])
+        self._upload(worlds)
+        self.elapsed[worlds] = 0
+
+    def _actions(self, actions: Any) -> np.ndarray:
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ActionError(f"actions must be ({self.num_envs}, 8) numbers") from None
+        if a.shape != (self.num_envs, 8):
+            raise ActionError(f"actions must have shape ({self.num_envs}, 8), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            bad = sorted({int(i) for i in np.argwhere(~np.isfinite(a))[:, 0]})
+            raise ActionError(f"actions of worlds {bad} have NaN or inf entries")
+        return np.clip(a, ACTION_LOW, ACTION_HIGH)
+
+    def step(
+        self, actions: Any
+    ) -> tuple[dict[str, Any], np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        a = self._actions(actions)
+        restart = np.flatnonzero(self._done)
+        if len(restart):  # autoreset (next step): these worlds restart and ignore their action
+            self._reset_worlds(restart, [None] * len(restart))
+        ee, ee_quat, anchors, axes = self._command_kinematics()
+        quat = a[:, 3:7]
+        norm = np.linalg.norm(quat, axis=1, keepdims=True)
+        quat = np.where(norm < 1e-8, _IDENTITY, quat / np.maximum(norm, 1e-8))
+        if self.rotation_action == "target":
+            turn = quat_mul_batch(quat, ee_quat * np.array([1.0, -1.0, -1.0, -1.0]))
+            turn = shorten_batch(turn, self.hosts[0].target_turn)
+            quat = np.where(norm < 1e-8, _IDENTITY, turn)
+        quat = shorten_batch(quat, C.MAX_ROTATION_STEP)
+        measured = self.data.qpos.numpy()[:, self._arm_qpos].astype(np.float64)
+        self.q_cmd, _ = self.ik.step(self.q_cmd, measured, ee, anchors, axes, a[:, :3], quat)
+        ctrl = self.data.ctrl.numpy()
+        ctrl[:, self._arm_act] = self.q_cmd
+        ctrl[:, self._finger_act] = a[:, 7:8] * C.FINGER_MAX_OPENING
+        with wp.ScopedDevice(self.device):
+            self.data.ctrl.assign(ctrl)
+            for _ in range(C.N_SUBSTEPS):
+                mjw.step(self.batch.model, self.data)
+            mjw.forward(self.batch.model, self.data)
+        state = self._download()
+        stepping = np.flatnonzero(~self._done)
+        unstable = ~(
+            np.isfinite(state["qpos"]).all(axis=1) & np.isfinite(state["qvel"]).all(axis=1)
+        )
+        self._sync_hosts(state, np.flatnonzero(~unstable))
+        self.elapsed[stepping] += 1
+        success = np.zeros(self.num_envs, dtype=bool)
+        terms: list[dict[str, float]] = [{} for _ in range(self.num_envs)]
+        for w in stepping:
+            if not unstable[w]:
+                ok, terms[w] = self.hosts[w].task.update(self.hosts[w].scene, self.hosts[w].data)
+                success[w] = ok
+        terminated = success.copy()
+        truncated = unstable | (self.elapsed >= self.max_episode_steps)
+        terminated[restart] = truncated[restart] = False
+        self._done = terminated | truncated
+        obs = self._observe(np.arange(self.num_envs))
+        info = {
+            "is_success": success,
+            "sim_unstable": unstable,
+            "terms": terms,
+            "morph": self.morphs(),
+        }
+        return obs, success.astype(np.float64), terminated, truncated, info
+
+    # ------------------------------------------------------------------ observation
+    def render_onboard(self) -> np.ndarray:
+        """(N, S, S, 3) uint8: every world's onboard image of the current device state."""
+        with wp.ScopedDevice(self.device):
+            mjw.refit_bvh(self.batch.model, self.data, self._render)
+            mjw.render(self.batch.model, self.data, self._render)
+            mjw.get_rgb(self._render, 0, self._rgb)
+        return (np.clip(self._rgb.numpy(), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+
+    def _observe(self, worlds: np.ndarray) -> dict[str, Any]:
+        privileged = [self.hosts[w].privileged() for w in worlds]
+        return {
+            "image": self.render_onboard(),
+            "goal": np.stack([self.hosts[w].task.goal_observation() for w in worlds]),
+            "task": np.repeat(self._onehot[None], len(worlds), axis=0),
+            "morph": np.stack([self.hosts[w]._morph_obs for w in worlds]),
+            "privileged": {k: np.stack([p[k] for p in privileged]) for k in privileged[0]},
+        }
+
+    def morphs(self) -> np.ndarray:
+        """(N, 7) every world's current design (deltas [m])."""
+        return np.stack([h.morph.to_array() for h in self.hosts])
+
+    def close(self, **kwargs: Any) -> None:
+        for host in self.hosts:
+            host.close()
+
+
+def _per_world_designs(
+    morph: MorphLike | str | Sequence[MorphLike | str] | None, n: int
+) -> list[Any]:
+    if morph is None or isinstance(morph, (str, Morphology, dict)):
+        return [morph] * n
+    items = list(morph)
+    if len(items) == 7 and all(isinstance(v, (int, float, np.floating)) for v in items):
+        return [Morphology.from_any(items)] * n
+    if len(items) != n:
+        raise EnvConfigError(f"{len(items)} designs given for {n} worlds; give one or {n}")
+    return items
+
+
+def _world_seeds(seed: int | Sequence[int] | None, n: int) -> list[int | None]:
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, (int, np.integer)):
+        return [int(seed) + i for i in range(n)]
+    seeds: list[int | None] = [int(s) for s in seed]
+    if len(seeds) != n:
+        raise EnvConfigError(f"{len(seeds)} seeds given for {n} worlds")
+    return seeds
+
+
+__all__ = ["RENDERER", "BatchedMorphEnv", "quat_to_rotvec"]
