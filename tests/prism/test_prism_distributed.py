@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -135,7 +136,9 @@ def watch_writes(root: Path) -> list[str]:
 def worker(mode: str, data: Path, root: Path) -> None:
     """One rank. `fit`: every case (the first `fit` opens the process group, the others find it
     open), the resume case stopped at step 3 and resumed to 6 through `magic train`, and the
-    gradients of every case. `kill`: the resume case, rank 0 dying in step `KILL_AT`."""
+    gradients of every case. `kill`: the resume case, rank 0 dying in step `KILL_AT`. `hang`: the
+    resume case, each rank writing its pid, rank 0 stopping in step `KILL_AT` until killed.
+    `rerun`: `magic train --resume` of the case `hang` left."""
     rank = Distributed.from_environment().rank
     runs = root / "runs"
     writes = watch_writes(runs) if rank else []
@@ -147,6 +150,23 @@ def worker(mode: str, data: Path, root: Path) -> None:
             return {}
 
         Trainer(resume_config(runs / "killed")).fit(data, die, eval_every=1)
+        return
+    if mode == "hang":
+        (root / f"rank{rank}.pid").write_text(str(os.getpid()))
+
+        def hang(policy: object, step: int) -> dict[str, float]:
+            if step == KILL_AT:  # rank 1 waits in step 5's all-reduce meanwhile
+                (root / "hanging").write_text(str(step))
+                time.sleep(600)
+            return {}
+
+        Trainer(resume_config(runs / "preempted")).fit(data, hang, eval_every=1)
+        return
+    if mode == "rerun":
+        if train_main([*resume_argv(data, runs / "preempted"), "--resume"]):
+            raise SystemExit("magic train failed")
+        if rank:
+            (root / f"rank{rank}-writes.json").write_text(json.dumps(writes))
         return
     dataset = PrismDataset(data, cache_images=True)
     found = cases(runs)
@@ -163,8 +183,8 @@ def worker(mode: str, data: Path, root: Path) -> None:
         (root / f"rank{rank}-writes.json").write_text(json.dumps(writes))
 
 
-def torchrun(mode: str, data: Path, root: Path) -> subprocess.CompletedProcess[str]:
-    """Run `worker(mode)` on two processes; return the finished torchrun."""
+def torchrun_command(mode: str, data: Path, root: Path) -> tuple[list[str], dict[str, str]]:
+    """The command and environment of `worker(mode)` on two processes."""
     here = Path(__file__).parent
     env = {
         **os.environ,
@@ -174,7 +194,30 @@ def torchrun(mode: str, data: Path, root: Path) -> subprocess.CompletedProcess[s
     env.pop("WORLD_SIZE", None)
     command = [sys.executable, "-m", "torch.distributed.run", "--standalone"]
     command += ["--nproc_per_node", "2", __file__, mode, str(data), str(root)]
+    return command, env
+
+
+def torchrun(mode: str, data: Path, root: Path) -> subprocess.CompletedProcess[str]:
+    """Run `worker(mode)` on two processes; return the finished torchrun."""
+    command, env = torchrun_command(mode, data, root)
     return subprocess.run(command, env=env, capture_output=True, text=True, timeout=180)
+
+
+def wait_for(condition: Callable[[], bool], what: str, timeout: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"gave up after {timeout:.0f} s waiting for {what}")
+        time.sleep(0.1)
+
+
+def gone(pid: int) -> bool:
+    """No process `pid`, or only its zombie (an orphan its new parent has not reaped yet)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return True
+    return "\nState:\tZ" in status
 
 
 def weights(path: Path) -> dict[str, dict[str, torch.Tensor]]:
@@ -309,6 +352,46 @@ def test_killed_run_resumes_to_the_uninterrupted_weights(
     for part in ("model", "ema"):
         assert max_difference(got[part], want[part]) <= 1e-6, part
     assert [r["step"] for r in records(run) if "loss" in r] == list(range(1, 7))
+
+
+def test_preempted_run_reruns_to_the_uninterrupted_bits(
+    data: Path, two_processes: Path, tmp_path: Path
+) -> None:
+    """The launcher and both ranks SIGKILLed in step 4 of 6 (the checkpoint holds step 3), then
+    the same `magic train` rerun with `--resume` on two processes: the bits of the uninterrupted
+    two-process run and its six logged steps, the rerun's files written by rank 0 alone."""
+    command, env = torchrun_command("hang", data, tmp_path)
+    with (tmp_path / "torchrun.log").open("w") as log:
+        launcher = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT)
+
+    def kill_all() -> list[int]:
+        """SIGKILL the launcher, then the ranks that wrote their pid (it cannot react to them)."""
+        ranks = [int(f.read_text()) for f in sorted(tmp_path.glob("rank*.pid"))]
+        for pid in (launcher.pid, *ranks):
+            if not gone(pid):
+                os.kill(pid, signal.SIGKILL)
+        return ranks
+
+    try:
+        wait_for(lambda: (tmp_path / "hanging").exists() or launcher.poll() is not None, "step 4")
+        assert launcher.poll() is None, (tmp_path / "torchrun.log").read_text()[-4000:]
+        ranks = kill_all()
+        assert len(ranks) == 2
+        assert launcher.wait(timeout=30) == -signal.SIGKILL
+        wait_for(lambda: all(map(gone, ranks)), "the killed ranks to exit", timeout=30)
+    finally:
+        kill_all()  # a failed check above leaves no rank sleeping
+    run = tmp_path / "runs" / "preempted"
+    assert load_checkpoint(run / CHECKPOINT_NAME).step == 3
+    assert {p.name for p in run.iterdir()} == RUN_FILES
+    rerun = torchrun("rerun", data, tmp_path)
+    assert rerun.returncode == 0, rerun.stderr[-4000:]
+    got, want = weights(run / CHECKPOINT_NAME), weights(two_processes / "runs/resume/checkpoint.pt")
+    for part in ("model", "ema"):
+        assert max_difference(got[part], want[part]) == 0.0, part
+    assert [r["step"] for r in records(run) if "loss" in r] == list(range(1, 7))
+    assert json.loads((tmp_path / "rank1-writes.json").read_text()) == []
+    assert rerun.stderr.count("magic train: trained") == 1
 
 
 if __name__ == "__main__":
