@@ -3,7 +3,8 @@
 Real processes: `python -m torch.distributed.run --nproc_per_node 2 <this file> <mode> ...` runs
 this module as the worker script (`worker`). Rank 1 records every write it makes under the run
 folders (an audit hook) and saves its own final weights beside them, so the tests can check that
-rank 0 alone writes and that both ranks hold the same weights.
+rank 0 alone writes and that both ranks hold the same weights. The evaluator's test joins the
+simulator only inside itself.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
@@ -30,6 +31,9 @@ from prism.checkpoint import CHECKPOINT_NAME, load_checkpoint
 from prism.cli import TrainCommand, train_main
 from prism.distributed import Distributed
 from prism.model import build_model
+
+if TYPE_CHECKING:  # the simulator joins only in the test that runs it
+    from optimize.evaluate import EvalResult
 
 RUN_FILES = {"config.json", "stats.json", "checkpoint.pt", "metrics.jsonl"}
 KILL_AT = 4  # the killed run dies in step 4, after its checkpoint of step 3
@@ -392,6 +396,53 @@ def test_preempted_run_reruns_to_the_uninterrupted_bits(
     assert [r["step"] for r in records(run) if "loss" in r] == list(range(1, 7))
     assert json.loads((tmp_path / "rank1-writes.json").read_text()) == []
     assert rerun.stderr.count("magic train: trained") == 1
+
+
+def largest_differences(a: EvalResult, b: EvalResult) -> dict[str, float]:
+    """Per named term, the largest |a − b| over the episodes' final and smallest values."""
+    found: dict[str, float] = {}
+    for ours, theirs in zip((*a.final, *a.smallest), (*b.final, *b.smallest), strict=True):
+        assert ours.keys() == theirs.keys()
+        for key, value in ours.items():
+            found[key] = max(found.get(key, 0.0), abs(value - theirs[key]))
+    return found
+
+
+def test_evaluator_scores_a_two_process_policy_as_one_process(
+    data: Path, two_processes: Path, tmp_path: Path
+) -> None:
+    """`optimize.evaluate` gives the `prism` case written by torchrun on two processes the
+    successes and steps of its one-process twin (2 reach episodes, 2 designs, π_R and π_P); each
+    final and smallest term lies no farther from the twin's than the twin's own lie apart when
+    only the evaluator's batch changes (envs_per_worker 1 against 2): not the same bits.
+
+    The weights differ in ~1 % of their entries by up to 6e-7 (float32 sums in another order),
+    so some float32 actions differ in their last bit, and 200 steps of an untrained policy carry
+    that into the terms; the evaluator's batch of 1 or 2 observations does the same to one
+    policy (docs/prism.md, "Training on several processes", has the numbers).
+    """
+    from optimize.evaluate import evaluate
+
+    cfg = cases(tmp_path)["prism"]
+    Trainer(cfg).fit(PrismDataset(data, cache_images=True))
+    two_vs_one: dict[str, float] = {}
+    batch_noise: dict[str, float] = {}
+    # (run, envs_per_worker): the two-process policy, its twin, the twin with a batch of 1
+    scored = ((two_processes / "runs/prism", 2), (cfg.out, 2), (cfg.out, 1))
+    for morph in (None, {"bicep": 0.2}):
+        for mode in ("onboard", "privileged"):
+            two, one, alone = (
+                evaluate(str(run), morph, "reach", 2, mode=mode, envs_per_worker=envs)
+                for run, envs in scored
+            )
+            assert (two.seeds, two.successes, two.steps) == (one.seeds, one.successes, one.steps)
+            for found, (a, b) in ((two_vs_one, (two, one)), (batch_noise, (alone, one))):
+                for key, gap in largest_differences(a, b).items():
+                    found[key] = max(found.get(key, 0.0), gap)
+    assert two_vs_one.keys() == batch_noise.keys()
+    print(f"largest differences: two processes {two_vs_one}; batch of 1 {batch_noise}")
+    for key, gap in two_vs_one.items():
+        assert gap <= batch_noise[key], (key, gap, batch_noise[key])
 
 
 if __name__ == "__main__":
