@@ -49,6 +49,9 @@ from morphgym.tasks.place import PlaceTask
 from morphgym.workers import WorkerPool
 
 NOISE_FIELDS = ("noise_xyz", "noise_rot", "kick_prob")
+#: The renderer of each backend's images, recorded in every shard (``renderer``).
+RENDERER = "mujoco-opengl"
+WARP_RENDERER = "mujoco_warp-raycast"
 KICK_SCALE = 4.0  # a kick is this many times the step noise
 
 
@@ -62,7 +65,16 @@ class CollectConfig:
         str, tyro.conf.arg(help="'random' (Algorithm 1), 'human', or a JSON list/dict of deltas")
     ] = "random"
     workers: Annotated[int, tyro.conf.arg(help="parallel workers (processes or Ray tasks)")] = 1
-    backend: Annotated[Literal["process", "ray"], tyro.conf.arg(help="how workers run")] = "process"
+    backend: Annotated[
+        Literal["process", "ray", "warp"],
+        tyro.conf.arg(
+            help="how attempts run: worker processes, Ray tasks, or each unit's attempts as one "
+            "batch of worlds on MuJoCo Warp (--unit-size worlds; the warp extra)"
+        ),
+    ] = "process"
+    device: Annotated[
+        str | None, tyro.conf.arg(help="warp device for --backend warp (default: warp's, a GPU)")
+    ] = None
     ray_address: Annotated[
         str | None, tyro.conf.arg(help="Ray cluster address; default starts a local Ray")
     ] = None
@@ -109,6 +121,11 @@ class CollectConfig:
             if not (np.isfinite(value) and value >= 0) or (name == "kick_prob" and value > 1):
                 bound = "in [0, 1]" if name == "kick_prob" else ">= 0"
                 raise EnvConfigError(f"{name} must be {bound}, got {value}")
+        if self.backend == "warp" and self.workers != 1:
+            raise EnvConfigError(
+                f"workers={self.workers} with backend 'warp': a warp unit is one batch of "
+                "--unit-size worlds in this process; set --unit-size for more at once"
+            )
         parse_morph(self.morph)  # fail early on a bad design
         if self.insert_tol is not None:
             check_insert_tol(self.insert_tol, self.task)
@@ -123,6 +140,8 @@ class CollectConfig:
         The noise settings, a rotation schedule other than ``fast`` and a place insert tolerance
         other than ``INSERT_TOL`` join only when set, so that an older folder keeps its key."""
         key = {k: getattr(self, k) for k in ("task", "morph", "seed", "image_size", "unit_size")}
+        if self.backend == "warp":  # its images come from another renderer: never one folder
+            key["renderer"] = WARP_RENDERER
         key |= {k: getattr(self, k) for k in NOISE_FIELDS if getattr(self, k)}
         if self.rotation_schedule != "fast":
             key["rotation_schedule"] = self.rotation_schedule
@@ -230,7 +249,7 @@ def run_unit(cfg_key: dict[str, Any], unit: int, out: str) -> dict[str, Any]:
     write_shard(
         Path(out) / shard_name(unit),
         kept,
-        {**stats, "config": cfg_key},
+        {**stats, "config": cfg_key, "backend": "mujoco", "renderer": RENDERER},
         ENV_IDS[cfg_key["task"]],
         cfg_key["image_size"],
     )
@@ -242,8 +261,14 @@ def _results(cfg: CollectConfig, units: Iterator[int]) -> Generator[dict[str, An
     """Each unit's statistics as it finishes, ``cfg.workers`` units in flight (one worker: in this
     process, where no pickling happens and a kill leaves no orphan worker). Closing it stops the
     workers; units already running finish."""
-    backend = "ray" if cfg.backend == "ray" else None
     key, out = cfg.dataset_key(), str(cfg.out.resolve())  # a Ray worker's cwd is not ours
+    if cfg.backend == "warp":  # one batch of worlds at a time, in this process
+        from morphgym.warp.collect import run_unit_warp
+
+        for unit in units:
+            yield run_unit_warp(key, unit, out, cfg.device)
+        return
+    backend = "ray" if cfg.backend == "ray" else None
     with WorkerPool(cfg.workers, backend, ray_address=cfg.ray_address) as pool:
         yield from pool.map(run_unit, ((key, unit, out) for unit in units))
 
@@ -257,6 +282,12 @@ def _check_folder(cfg: CollectConfig) -> None:
     key = cfg.dataset_key()
     if meta.exists():
         old = json.loads(meta.read_text())
+        if old.get("renderer", RENDERER) != key.get("renderer", RENDERER):
+            raise EnvConfigError(
+                f"{cfg.out} holds images of renderer {old.get('renderer', RENDERER)!r}; this run "
+                f"renders with {key.get('renderer', RENDERER)!r} (backend {cfg.backend!r}). One "
+                "dataset never mixes two renderers: use another --out."
+            )
         if old != key:
             raise EnvConfigError(
                 f"{cfg.out} holds a dataset collected with {old}; this run asks for {key}. "

@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 
 from morphgym import constants as C
+from morphgym.collect import WARP_RENDERER as RENDERER  # the datasets' name of this renderer
 from morphgym.env import ACTION_HIGH, ACTION_LOW, MorphEnv
 from morphgym.errors import ActionError, EnvConfigError
 from morphgym.mjcf import _check_task
@@ -36,8 +37,6 @@ from morphgym.warp._import import mjw, wp
 from morphgym.warp.control import BatchedIK, quat_to_rotvec
 from morphgym.warp.model import DesignBatch
 
-#: What this backend records in a dataset's ``renderer`` attribute.
-RENDERER = "mujoco_warp-raycast"
 _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 CONTACTS_PER_WORLD = 64  # contact slots per world on the device (the scene makes < 30)
 CONSTRAINTS_PER_WORLD = 512  # constraint rows per world (elliptic cones: ~4 per contact)
@@ -81,6 +80,9 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
         device: warp device (``"cuda:0"``, ``"cpu"``); ``None`` is warp's default.
         rotation_action: ``"delta"`` or ``"target"``, as ``MorphEnv``.
         max_episode_steps: the time limit (200, the registered envs').
+        autoreset: restart a world on the step after it ended (gymnasium's next-step autoreset);
+            ``False`` leaves ended worlds as they are until :meth:`reset` (their steps are not
+            counted and their results stay False), as a collection of one episode per world wants.
     """
 
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
@@ -94,6 +96,7 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
         device: str | None = None,
         rotation_action: str = "delta",
         max_episode_steps: int = C.MAX_EPISODE_STEPS,
+        autoreset: bool = True,
     ) -> None:
         self.task_name = _check_task(task)
         if (
@@ -112,6 +115,7 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
         self.image_size = host.image_size
         self.rotation_action = rotation_action
         self.max_episode_steps = int(max_episode_steps)
+        self.autoreset = autoreset
         self.single_observation_space = host.observation_space
         self.single_action_space = host.action_space
         self.observation_space = gym.vector.utils.batch_space(host.observation_space, self.num_envs)
@@ -240,7 +244,7 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
         self, actions: Any
     ) -> tuple[dict[str, Any], np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         a = self._actions(actions)
-        restart = np.flatnonzero(self._done)
+        restart = np.flatnonzero(self._done) if self.autoreset else np.zeros(0, dtype=np.int64)
         if len(restart):  # autoreset (next step): these worlds restart and ignore their action
             self._reset_worlds(restart, [None] * len(restart))
         ee, ee_quat, anchors, axes = self._command_kinematics()
@@ -262,23 +266,27 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
             for _ in range(C.N_SUBSTEPS):
                 mjw.step(self.batch.model, self.data)
             mjw.forward(self.batch.model, self.data)
+        stepped = ~self._done  # the worlds whose episode this step continues
+        if len(restart):  # they return their reset observation: the step is undone for them
+            self.q_cmd[restart] = [self.hosts[w].controller.q_cmd for w in restart]
+            self._upload(restart)
         state = self._download()
-        stepping = np.flatnonzero(~self._done)
-        unstable = ~(
+        unstable = stepped & ~(
             np.isfinite(state["qpos"]).all(axis=1) & np.isfinite(state["qvel"]).all(axis=1)
         )
-        self._sync_hosts(state, np.flatnonzero(~unstable))
-        self.elapsed[stepping] += 1
+        self._sync_hosts(state, np.flatnonzero(stepped & ~unstable))
+        self.elapsed[stepped] += 1
         success = np.zeros(self.num_envs, dtype=bool)
         terms: list[dict[str, float]] = [{} for _ in range(self.num_envs)]
-        for w in stepping:
-            if not unstable[w]:
-                ok, terms[w] = self.hosts[w].task.update(self.hosts[w].scene, self.hosts[w].data)
-                success[w] = ok
+        for w in np.flatnonzero(stepped & ~unstable):
+            host = self.hosts[w]
+            success[w], terms[w] = host.task.update(host.scene, host.data)
         terminated = success.copy()
-        truncated = unstable | (self.elapsed >= self.max_episode_steps)
-        terminated[restart] = truncated[restart] = False
-        self._done = terminated | truncated
+        truncated = stepped & (unstable | (self.elapsed >= self.max_episode_steps))
+        # Autoreset: a world that ended restarts on its next step. Without: it stays ended.
+        self._done = (
+            (terminated | truncated) if self.autoreset else (self._done | terminated | truncated)
+        )
         obs = self._observe(np.arange(self.num_envs))
         info = {
             "is_success": success,
