@@ -1,5 +1,5 @@
 """Training on several processes: `torchrun --nproc_per_node N` (and `--nnodes`), or a process group
-someone else opened (Ray Train's `TorchTrainer`).
+someone else opened (Ray Train's `TorchTrainer`, which `train_with_ray` starts).
 
 Every rank runs the same `Trainer` on the same config. They draw the same global batch of each step
 from the one `StepBatchSampler` and rank r keeps a contiguous share of it (`Distributed.share`), so
@@ -22,15 +22,20 @@ from __future__ import annotations
 import atexit
 import os
 from collections.abc import Iterable, Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 import torch.distributed as dist
 
 from prism.augment import augment_images
-from prism.config import AugmentConfig
-from prism.errors import ConfigError
+from prism.config import AugmentConfig, PRISMConfig
+from prism.errors import ConfigError, PrismError
+
+if TYPE_CHECKING:
+    from prism.trainer import EvalFn
 
 
 def _env_int(env: Mapping[str, str], name: str, default: int) -> int:
@@ -94,7 +99,9 @@ class Distributed:
 
     def device_name(self, name: str) -> str:
         """The device of this rank for `PRISMConfig.device`: `auto` and `cuda` become
-        `cuda:LOCAL_RANK` when CUDA is present; one process keeps `name` as it is.
+        `cuda:LOCAL_RANK` when CUDA is present, or the current CUDA device where a process group
+        is open already (Ray Train sets each worker's GPU before it opens the group, and its GPU
+        need not be LOCAL_RANK); one process keeps `name` as it is.
 
         Raises:
             ConfigError: a fixed `cuda:N` (every rank would share one GPU), or fewer GPUs than
@@ -108,6 +115,8 @@ class Distributed:
                 "(cuda:LOCAL_RANK); pass 'cuda' or 'auto'"
             )
         if name in ("auto", "cuda") and torch.cuda.is_available():
+            if dist.is_initialized():  # a later fit of torchrun's processes too: set_device's GPU
+                return f"cuda:{torch.cuda.current_device()}"
             if self.local_rank >= torch.cuda.device_count():
                 raise ConfigError(
                     f"LOCAL_RANK={self.local_rank} but this machine has "
@@ -245,3 +254,88 @@ class RankBatches(torch.utils.data.Sampler[np.ndarray]):
     def __iter__(self) -> Iterator[np.ndarray]:
         for batch in self.batches:
             yield batch[self.rows]
+
+
+def train_with_ray(
+    cfg: PRISMConfig,
+    data: str | Path,
+    num_workers: int,
+    use_gpu: bool = False,
+    eval_fn: EvalFn | None = None,
+    eval_every: int = 0,
+    storage_path: str | Path | None = None,
+) -> Path:
+    """`Trainer(cfg).fit(data, eval_fn, eval_every)` on `num_workers` Ray Train workers.
+
+    Ray Train's `TorchTrainer` starts the workers (on the cluster of `RAY_ADDRESS`, or a local Ray
+    it starts) and opens their process group (gloo, or nccl with `use_gpu`); each worker then runs
+    the trainer as a rank of `torchrun` would, so the weights are those of a torchrun run with as
+    many processes. Rank 0 writes `cfg.out`; Ray Train keeps only its own records (no checkpoints)
+    under `storage_path`.
+
+    Args:
+        cfg: the run's config; `out` and `init` are made absolute here, because Ray starts each
+            worker in a folder of its own.
+        data: the dataset folder; every worker reads it (on a cluster: a shared file system, as
+            for `cfg.out`).
+        num_workers: training processes, each with 1 CPU (`use_gpu`: 1 GPU).
+        use_gpu: one GPU per worker.
+        eval_fn: as for `Trainer.fit`; rank 0 calls it, so it is pickled to that worker.
+        eval_every: as for `Trainer.fit`.
+        storage_path: Ray Train's `RunConfig.storage_path` (None: Ray's default, ~/ray_results);
+            on a cluster a folder every node sees.
+
+    Returns:
+        `cfg.out` made absolute: the run folder (`prism.load_policy` reads it).
+
+    Raises:
+        ImportError: Ray Train is missing (the `ray` extra: `pip install 'morphgym[ray]'`).
+        ConfigError: `num_workers` < 1.
+        PrismError: the error of the lowest rank that failed with one (a bad config, dataset or
+            run folder), as `Trainer.fit` raises it.
+        ray.train.TrainingFailedError: the workers failed otherwise.
+    """
+    try:
+        from ray.train import RunConfig, ScalingConfig
+        from ray.train.torch import TorchTrainer
+    except ImportError as err:
+        raise ImportError(
+            f"train_with_ray needs Ray Train ({err}); install it with: pip install 'morphgym[ray]'"
+        ) from err
+    if num_workers < 1:
+        raise ConfigError(f"num_workers={num_workers} must be >= 1")
+    cfg = replace(
+        cfg,
+        out=cfg.out.absolute(),
+        init=None if cfg.init is None else cfg.init.absolute(),
+    )
+    trainer = TorchTrainer(
+        _fit_on_worker,
+        train_loop_config={
+            "cfg": cfg,
+            "data": Path(data).absolute(),
+            "eval_fn": eval_fn,
+            "eval_every": eval_every,
+        },
+        scaling_config=ScalingConfig(num_workers=num_workers, use_gpu=use_gpu),
+        run_config=RunConfig(
+            name=cfg.out.name,
+            storage_path=None if storage_path is None else str(Path(storage_path).absolute()),
+        ),
+    )
+    try:
+        trainer.fit()
+    except Exception as err:  # Ray Train's WorkerGroupError holds each failed rank's exception
+        failures = sorted(getattr(err, "worker_failures", {}).items())
+        ours = [e for _, e in failures if isinstance(e, PrismError)]
+        if ours:
+            raise ours[0] from err
+        raise
+    return cfg.out
+
+
+def _fit_on_worker(config: dict[str, Any]) -> None:
+    """One Ray Train worker: the trainer, in the process group Ray Train opened."""
+    from prism.trainer import Trainer  # prism.trainer imports this module
+
+    Trainer(config["cfg"]).fit(config["data"], config["eval_fn"], config["eval_every"])

@@ -1,10 +1,11 @@
-"""Training on two processes (torchrun, gloo, CPU) equals one process on the same global batch.
+"""Training on two processes (torchrun or Ray Train, gloo, CPU) equals one process on the same
+global batch.
 
 Real processes: `python -m torch.distributed.run --nproc_per_node 2 <this file> <mode> ...` runs
 this module as the worker script (`worker`). Rank 1 records every write it makes under the run
 folders (an audit hook) and saves its own final weights beside them, so the tests can check that
-rank 0 alone writes and that both ranks hold the same weights. The evaluator's test joins the
-simulator only inside itself.
+rank 0 alone writes and that both ranks hold the same weights. The evaluator's test and Ray
+Train's join the simulator and Ray only inside themselves.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from prism_synthetic import write_shard
 from prism import AugmentConfig, ConfigError, ModelConfig, PRISMConfig, PrismDataset, Trainer
 from prism.checkpoint import CHECKPOINT_NAME, load_checkpoint
 from prism.cli import TrainCommand, train_main
-from prism.distributed import Distributed
+from prism.distributed import Distributed, train_with_ray
 from prism.model import build_model
 
 if TYPE_CHECKING:  # the simulator joins only in the test that runs it
@@ -443,6 +444,39 @@ def test_evaluator_scores_a_two_process_policy_as_one_process(
     print(f"largest differences: two processes {two_vs_one}; batch of 1 {batch_noise}")
     for key, gap in two_vs_one.items():
         assert gap <= batch_noise[key], (key, gap, batch_noise[key])
+
+
+@pytest.mark.slow
+def test_ray_train_workers_equal_torchrun(
+    data: Path, two_processes: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`train_with_ray` on 2 CPU workers (Ray Train's TorchTrainer, gloo) writes the four files
+    of a run and the bits of the `prism` case of torchrun on two processes; the run folder's
+    path may be relative (Ray starts each worker in a folder of its own)."""
+    ray = pytest.importorskip("ray")
+    pytest.importorskip("ray.train.torch")
+    monkeypatch.chdir(tmp_path)
+    cfg = cases(Path("runs"))["prism"]
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        out = train_with_ray(cfg, data, num_workers=2, storage_path="ray")
+    finally:
+        if started:
+            ray.shutdown()
+    assert out == tmp_path / "runs" / "prism"
+    assert {p.name for p in out.iterdir()} == RUN_FILES
+    got, want = weights(out / CHECKPOINT_NAME), weights(two_processes / "runs/prism/checkpoint.pt")
+    for part in ("model", "ema"):
+        assert max_difference(got[part], want[part]) == 0.0, part
+
+
+def test_ray_train_missing_names_the_extra(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """Without Ray Train, `train_with_ray` is an ImportError naming the `ray` extra."""
+    monkeypatch.setitem(sys.modules, "ray.train", None)  # `import ray.train` now fails
+    with pytest.raises(ImportError, match=r"needs Ray Train .*pip install 'morphgym\[ray\]'"):
+        train_with_ray(PRISMConfig(out=tmp_path / "run"), tmp_path, num_workers=2)
 
 
 if __name__ == "__main__":
