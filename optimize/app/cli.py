@@ -12,6 +12,7 @@ import sys
 #: subcommand -> (module, function, one-line help)
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "run": ("optimize.app.pipeline", "main", "the whole pipeline: collect, train, search, report"),
+    "plan": ("optimize.app.plan", "main", "what magic run would do: each stage's work and time"),
     "demo": ("morphgym.demo", "main", "render designs from both cameras and step every env"),
     "collect": ("morphgym.collect", "main", "collect expert demonstrations across designs"),
     "perturb": (
