@@ -359,6 +359,7 @@ def test_killed_run_resumes_to_the_uninterrupted_weights(
     assert [r["step"] for r in records(run) if "loss" in r] == list(range(1, 7))
 
 
+@pytest.mark.slow
 def test_preempted_run_reruns_to_the_uninterrupted_bits(
     data: Path, two_processes: Path, tmp_path: Path
 ) -> None:
@@ -409,6 +410,7 @@ def largest_differences(a: EvalResult, b: EvalResult) -> dict[str, float]:
     return found
 
 
+@pytest.mark.slow
 def test_evaluator_scores_a_two_process_policy_as_one_process(
     data: Path, two_processes: Path, tmp_path: Path
 ) -> None:
