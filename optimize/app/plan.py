@@ -103,7 +103,7 @@ RATES: dict[str, Rate] = {
     # a shard's bytes beyond its datasets' storage (HDF5 headers, chunk indices), per episode
     "episode_overhead/collect": Rate(23531, "bytes per episode", "2026-12-21", _COLLECTED),
     "episode_overhead/perturb": Rate(12540, "bytes per episode", "2026-12-21", _PERTURBED),
-    "train/small/64": Rate(581.1, "samples/s", "2026-12-21", _TRAIN),
+    "train/small/64": Rate(617.1, "samples/s", "2026-12-21", _TRAIN),
     "train/small/150": Rate(414.3, "samples/s", "2026-12-21", _TRAIN),
     "train/wide/64": Rate(305.0, "samples/s", "2026-12-21", _TRAIN),
     "train/wide/150": Rate(62.8, "samples/s", "2026-12-21", _TRAIN),
