@@ -228,14 +228,10 @@ def plan(cfg: RunConfig) -> list[StagePlan]:
 
 def _evaluation_rows(cfg: RunConfig, size: int) -> list[StagePlan]:
     """The search's and the report's designs × episodes, each episode at most
-    MAX_EPISODE_STEPS steps (the expert's: its measured mean)."""
+    MAX_EPISODE_STEPS steps (a run's search always has a policy to score with)."""
     search, report = cfg.search, cfg.report
     tasks = TASK_GROUPS[search.task]
-    if search.objective == "expert":
-        steps = {t: EXPERT[t].steps_per_attempt for t in tasks}
-    else:
-        steps = {t: float(MAX_EPISODE_STEPS) for t in tasks}
-    per_design = sum(steps.values())  # env steps of one episode of each task
+    per_design = len(tasks) * MAX_EPISODE_STEPS  # env steps of one episode of each task, at most
     flat = search.budget * search.episodes
     top = min(search.top_k, search.budget) * search.top_k_episodes
     env_steps = round((flat + top) * per_design)
