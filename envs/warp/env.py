@@ -42,6 +42,13 @@ CONTACTS_PER_WORLD = 64  # contact slots per world on the device (the scene make
 CONSTRAINTS_PER_WORLD = 512  # constraint rows per world (elliptic cones: ~4 per contact)
 
 
+def _host(array: Any) -> np.ndarray:
+    """A host copy of a device array. On warp's CPU device ``numpy()`` is a view of the device
+    memory, so writing into it would write into the simulation (as it did into qpos, moving the
+    arm to its command, until 2026-12-21); on a GPU it is a copy already."""
+    return np.array(array.numpy())
+
+
 def quat_mul_batch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(N, 4) Hamilton products a ⊗ b, wxyz."""
     aw, ax, ay, az = a.T
@@ -157,11 +164,11 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
         with wp.ScopedDevice(self.device):
             mjw.reset_data(self.batch.model, d, reset=wp.array(mask, dtype=bool))
             state = {
-                "qpos": d.qpos.numpy(),
-                "qvel": d.qvel.numpy(),
-                "ctrl": d.ctrl.numpy(),
-                "mocap_pos": d.mocap_pos.numpy(),
-                "mocap_quat": d.mocap_quat.numpy(),
+                "qpos": _host(d.qpos),
+                "qvel": _host(d.qvel),
+                "ctrl": _host(d.ctrl),
+                "mocap_pos": _host(d.mocap_pos),
+                "mocap_quat": _host(d.mocap_quat),
             }
             for w in worlds:
                 for name, rows in state.items():
@@ -172,7 +179,7 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
 
     def _download(self) -> dict[str, np.ndarray]:
         d = self.data
-        return {"qpos": d.qpos.numpy(), "qvel": d.qvel.numpy()}
+        return {"qpos": _host(d.qpos), "qvel": _host(d.qvel)}
 
     def _sync_hosts(self, state: dict[str, np.ndarray], worlds: np.ndarray) -> None:
         """Copies the device state into the shadows of ``worlds`` and recomputes their kinematics
@@ -190,15 +197,15 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
     def _command_kinematics(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """ee position, ee quaternion (wxyz), joint anchors and axes of every world's commanded
         arm."""
-        qpos = self.data.qpos.numpy()
+        qpos = _host(self.data.qpos)
         qpos[:, self._arm_qpos] = self.q_cmd
         with wp.ScopedDevice(self.device):
             self._cmd.qpos.assign(qpos)
             mjw.kinematics(self.batch.model, self._cmd)
-        ee = self._cmd.site_xpos.numpy()[:, self._ee_site].astype(np.float64)
-        quat = self._cmd.site_xquat.numpy()[:, self._ee_site].astype(np.float64)
-        anchors = self._cmd.xanchor.numpy()[:, self._arm_jnt].astype(np.float64)
-        axes = self._cmd.xaxis.numpy()[:, self._arm_jnt].astype(np.float64)
+        ee = _host(self._cmd.site_xpos)[:, self._ee_site].astype(np.float64)
+        quat = _host(self._cmd.site_xquat)[:, self._ee_site].astype(np.float64)
+        anchors = _host(self._cmd.xanchor)[:, self._arm_jnt].astype(np.float64)
+        axes = _host(self._cmd.xaxis)[:, self._arm_jnt].astype(np.float64)
         return ee, quat, anchors, axes
 
     # ------------------------------------------------------------------ gymnasium API
@@ -256,9 +263,9 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
             turn = shorten_batch(turn, self.hosts[0].target_turn)
             quat = np.where(norm < 1e-8, _IDENTITY, turn)
         quat = shorten_batch(quat, C.MAX_ROTATION_STEP)
-        measured = self.data.qpos.numpy()[:, self._arm_qpos].astype(np.float64)
+        measured = _host(self.data.qpos)[:, self._arm_qpos].astype(np.float64)
         self.q_cmd, _ = self.ik.step(self.q_cmd, measured, ee, anchors, axes, a[:, :3], quat)
-        ctrl = self.data.ctrl.numpy()
+        ctrl = _host(self.data.ctrl)
         ctrl[:, self._arm_act] = self.q_cmd
         ctrl[:, self._finger_act] = a[:, 7:8] * C.FINGER_MAX_OPENING
         with wp.ScopedDevice(self.device):
@@ -303,7 +310,7 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
             mjw.refit_bvh(self.batch.model, self.data, self._render)
             mjw.render(self.batch.model, self.data, self._render)
             mjw.get_rgb(self._render, 0, self._rgb)
-        return (np.clip(self._rgb.numpy(), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+        return (np.clip(_host(self._rgb), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
     def _observe(self, worlds: np.ndarray) -> dict[str, Any]:
         privileged = [self.hosts[w].privileged() for w in worlds]

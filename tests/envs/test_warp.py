@@ -153,16 +153,28 @@ def test_batched_api_errors_and_autoreset() -> None:
     env.close()
 
 
+def test_reading_the_device_state_leaves_it_alone(batch: BatchedMorphEnv) -> None:
+    """On warp's CPU device ``numpy()`` views the device memory: the controller's kinematics of
+    the commanded arm once wrote the command into the simulated arm (which broke every grasp)."""
+    before = batch.data.qpos.numpy().copy()
+    batch.q_cmd += 0.1
+    batch._command_kinematics()
+    batch.render_onboard()
+    batch.q_cmd -= 0.1
+    np.testing.assert_array_equal(batch.data.qpos.numpy(), before)
+
+
 @pytest.mark.slow
-def test_reach_expert_on_warp_succeeds_on_the_human_design() -> None:
-    """The C backend's reach expert, unchanged, drives the batched IK: on the human design it
-    succeeds in every one of 8 seeded episodes (C MuJoCo with mink: ≥ 0.95)."""
-    env = BatchedMorphEnv("reach", N, image_size=16, device="cpu")
+@pytest.mark.parametrize("task, worlds", [("reach", N), ("pick", 4)])
+def test_expert_on_warp_succeeds_on_the_human_design(task: str, worlds: int) -> None:
+    """The C backend's experts, unchanged, drive the batched IK: on the human design they succeed
+    in every seeded episode (C MuJoCo with mink: ≥ 0.95); pick's grasp holds the cube."""
+    env = BatchedMorphEnv(task, worlds, image_size=16, device="cpu")
     env.reset(seed=SEED)
     experts = [make_expert(host) for host in env.hosts]
     for expert in experts:
         expert.reset()
-    succeeded = np.zeros(N, dtype=bool)
+    succeeded = np.zeros(worlds, dtype=bool)
     for _ in range(150):
         actions = np.stack([x.act() for x in experts])
         _, _, terminated, _, _ = env.step(actions)
