@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from prism import Policy, PolicyEnsemble
 
 Mode = Literal["onboard", "privileged", "expert"]
-Backend = Literal["process", "ray"]
+Backend = Literal["process", "ray", "warp"]
 Precision = Literal["float32", "bfloat16"]
 #: What a design's episodes score (``SearchConfig.score``): ``success``, the paper's success rate
 #: within the step budget, or ``timed``, that rate averaged over every budget of 1 … 200 steps
@@ -256,9 +256,12 @@ class EvalConfig:
         envs_per_worker: envs stepped together per worker (the policy's batch).
         image_size: onboard image side [px]; must match the policy's training data. None (the
             default): the size the policy was trained on (its ``stats.json``), 150 for the expert.
-        backend: ``process`` (a local process pool, or this process when ``workers == 1``) or
+        backend: ``process`` (a local process pool, or this process when ``workers == 1``),
             ``ray`` (one Ray task per chunk of seeds; joins the cluster of ``RAY_ADDRESS`` or starts
-            a local Ray). Results do not depend on it.
+            a local Ray) — results do not depend on these two — or ``warp``: every episode one
+            world of a MuJoCo Warp batch (``optimize.evaluate_warp``, the ``warp`` extra; another
+            simulator and renderer, so its results are its own).
+        device: the warp device of backend ``warp`` (None: warp's default, a GPU where there is one).
         precision: ``float32`` or ``bfloat16`` image convolutions (``prism.Policy``): bfloat16
             convolutions are ~2× faster on CPUs with native bfloat16 and change individual
             episodes, not the success rate beyond the noise (docs/prism.md, "Precision").
@@ -291,8 +294,14 @@ class EvalConfig:
     ] = None
     backend: Annotated[
         Backend,
-        tyro.conf.arg(help="evaluator workers: processes, or Ray tasks (RAY_ADDRESS or local)"),
+        tyro.conf.arg(
+            help="evaluator workers: processes, Ray tasks (RAY_ADDRESS or local), or warp (one "
+            "batch of worlds on MuJoCo Warp)"
+        ),
     ] = "process"
+    device: Annotated[
+        str | None, tyro.conf.arg(help="warp device of --eval.backend warp (default: warp's)")
+    ] = None
     precision: Annotated[
         Precision,
         tyro.conf.arg(help="the policy's image convolutions; bfloat16 is faster on CPUs with it"),
@@ -314,8 +323,8 @@ class EvalConfig:
             raise EvaluationError(f"mode {self.mode!r} is not 'onboard', 'privileged' or 'expert'")
         if self.precision not in ("float32", "bfloat16"):
             raise EvaluationError(f"precision {self.precision!r} is not 'float32' or 'bfloat16'")
-        if self.backend not in ("process", "ray"):
-            raise EvaluationError(f"backend {self.backend!r} is not 'process' or 'ray'")
+        if self.backend not in ("process", "ray", "warp"):
+            raise EvaluationError(f"backend {self.backend!r} is not 'process', 'ray' or 'warp'")
         counts = (1 if self.episodes is None else self.episodes, self.workers, self.envs_per_worker)
         if min(counts) < 1:
             raise EvaluationError(
@@ -368,6 +377,10 @@ def evaluate(
         raise EvaluationError(
             "give a policy for modes 'onboard'/'privileged' and none for 'expert'"
         )
+    if cfg.backend == "warp":
+        from optimize.evaluate_warp import evaluate_designs
+
+        return evaluate_designs(policy, [morph], task, cfg, cfg.device)[0]
     n, workers, mode = cfg.episodes_for(task), cfg.workers, cfg.mode
     design = tuple(
         Morphology.human().to_array() if morph is None else Morphology.from_any(morph).to_array()

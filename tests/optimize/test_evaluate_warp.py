@@ -1,0 +1,66 @@
+"""The warp backend end to end on warp's CPU device: collect → train → evaluate, and the batched
+evaluator's agreement with the C backend's for the scripted expert."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from morphgym import Morphology
+from morphgym.collect import CollectConfig, collect
+from morphgym.constants import MAX_EPISODE_STEPS
+from optimize.evaluate import EvalConfig, EvaluationError, evaluate
+from prism import PRISMConfig, PrismDataset, Trainer
+
+pytest.importorskip("mujoco_warp", reason="the warp extra (pip install 'morphgym[warp]')")
+from optimize.evaluate_warp import evaluate_designs
+
+SEED = 1_000_000
+
+
+def test_expert_scores_on_warp_as_on_c() -> None:
+    """The expert's episodes of the human reach design: the same successes and steps on both
+    backends (the same seeded starts; the batched IK equals mink's QP without turns)."""
+    c = evaluate(None, None, "reach", 4, SEED, mode="expert", image_size=16)
+    warp = evaluate(
+        None, None, "reach", 4, SEED, mode="expert", image_size=16, backend="warp", device="cpu"
+    )
+    assert warp.seeds == c.seeds
+    assert warp.successes == c.successes == (True,) * 4
+    assert warp.steps == c.steps
+    with pytest.raises(EvaluationError, match="'process', 'ray' or 'warp'"):
+        EvalConfig(backend="gpu")  # type: ignore[arg-type]
+
+
+@pytest.mark.slow
+def test_collect_train_evaluate_on_warp(tmp_path) -> None:
+    """A tiny run on the warp backend: its dataset trains PRISM, and one batch of worlds scores
+    two designs × two episodes with the policy; the one-design call gives the same episodes."""
+    data = tmp_path / "data"
+    collect(
+        CollectConfig(
+            task="reach",
+            episodes=2,
+            backend="warp",
+            device="cpu",
+            unit_size=2,
+            image_size=16,
+            out=data,
+        )
+    )
+    run = tmp_path / "run"
+    cfg = PRISMConfig(out=run, steps=4, batch_size=8, device="cpu", num_workers=0, progress=False)
+    Trainer(cfg).fit(PrismDataset(data))
+    designs = [None, Morphology.sample(np.random.default_rng(3))]
+    config = EvalConfig(episodes=2, seed=SEED, backend="warp", device="cpu")
+    both = evaluate_designs(str(run), designs, "reach", config, device="cpu")
+    assert [r.seeds for r in both] == [(SEED, SEED + 1)] * 2
+    for r in both:  # four optimiser steps do not reach: every episode runs to the time limit
+        assert r.successes == (False, False) and r.steps == (MAX_EPISODE_STEPS,) * 2
+        assert set(r.final[0]) >= {"goal_distance", "goal_angle"}
+    one = evaluate(str(run), None, "reach", config=config)
+    assert one.seeds == both[0].seeds and one.steps == both[0].steps
+    # The policy's batch of 2 worlds against 4: its convolutions round differently (so does the C
+    # evaluator's with another batch): 200 steps later 1e-7 to 1e-6 m apart (measured).
+    for a, b in zip(one.final, both[0].final, strict=True):
+        assert abs(a["goal_distance"] - b["goal_distance"]) < 1e-4
