@@ -1,13 +1,12 @@
 """The morphology search: Optuna maximises the surrogate success rate over the seven link deltas.
 
 The human-expert design is always the first trial (the baseline). Up to ``parallel`` trials are
-evaluated at once, each in its own process, and told as each finishes, so a killed run loses no
-finished trial and a rerun of the same command resumes the study (and the trials the killed run left
-RUNNING on this host). With a pruner, a design is evaluated in rungs of paired episodes and stopped
-once the pruner says so (``optimize.pruning``). The storage defaults to Optuna's journal file in the
-output folder (safe for several processes, unlike SQLite's "database is locked"); an RDB URL
-(``postgresql://…``) lets many machines share one study.
-"""
+evaluated at once, each in its own process (with ``--eval.backend warp``: as one batch of worlds,
+``optimize.search_batched``), and told as each finishes, so a killed run loses no finished trial and
+a rerun resumes the study (and the trials the killed run left RUNNING on this host). With a pruner, a
+design is evaluated in rungs of paired episodes and stopped once the pruner says so
+(``optimize.pruning``). The storage: Optuna's journal file in the output folder (several processes
+safe), or an RDB URL that many machines share."""
 
 from __future__ import annotations
 
@@ -75,7 +74,9 @@ class SearchConfig:
         ),
     ] = "success"
     budget: Annotated[int, tyro.conf.arg(help="designs evaluated in total")] = 20
-    parallel: Annotated[int, tyro.conf.arg(help="designs evaluated at once (processes)")] = 1
+    parallel: Annotated[
+        int, tyro.conf.arg(help="designs evaluated at once (processes; warp: designs per batch)")
+    ] = 1
     sampler: Annotated[
         Literal["tpe", "gp", "cmaes", "random", "vizier"],
         tyro.conf.arg(help="Optuna sampler (vizier: OSS Vizier, extra morphgym[vizier])"),
@@ -291,11 +292,6 @@ def surrogate_results(
     return {task: run(morph, task, first, episodes) for task in TASK_GROUPS[cfg.task]}
 
 
-def surrogate(cfg: SearchConfig, morph: Morphology, episodes: int) -> dict[str, float]:
-    """Success rate per task of the configured policy (or expert) on one design."""
-    return {t: r.success_rate for t, r in surrogate_results(cfg, morph, episodes).items()}
-
-
 def _rung(
     cfg: SearchConfig,
     deltas: dict[str, float],
@@ -393,6 +389,10 @@ class _Loop:
 
     def run(self, resumed: list[Progress], todo: int) -> None:
         cfg = self.cfg
+        if cfg.eval.backend == "warp" and self.objective is None and self.evaluator is None:
+            from optimize.search_batched import run_batched  # designs × episodes as worlds
+
+            return run_batched(self, resumed, todo)
         pool = WorkerPool(cfg.parallel)  # one design at a time: in this process
         try:
             with pool:

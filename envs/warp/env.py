@@ -264,7 +264,9 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
             quat = np.where(norm < 1e-8, _IDENTITY, turn)
         quat = shorten_batch(quat, C.MAX_ROTATION_STEP)
         measured = _host(self.data.qpos)[:, self._arm_qpos].astype(np.float64)
-        self.q_cmd, _ = self.ik.step(self.q_cmd, measured, ee, anchors, axes, a[:, :3], quat)
+        self.q_cmd, _ = self.ik.step(
+            self.q_cmd, measured, ee, ee_quat, anchors, axes, a[:, :3], quat
+        )
         ctrl = _host(self.data.ctrl)
         ctrl[:, self._arm_act] = self.q_cmd
         ctrl[:, self._finger_act] = a[:, 7:8] * C.FINGER_MAX_OPENING

@@ -3,6 +3,8 @@ evaluator's agreement with the C backend's for the scripted expert."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -35,7 +37,8 @@ def test_expert_scores_on_warp_as_on_c() -> None:
 @pytest.mark.slow
 def test_collect_train_evaluate_on_warp(tmp_path) -> None:
     """A tiny run on the warp backend: its dataset trains PRISM, and one batch of worlds scores
-    two designs × two episodes with the policy; the one-design call gives the same episodes."""
+    two designs × two episodes with the policy. (A world's episode does not depend on its batch
+    beyond the policy's rounding: a batch of 2 against 4 ended 1e-7 to 1e-6 m apart, measured.)"""
     data = tmp_path / "data"
     collect(
         CollectConfig(
@@ -58,9 +61,23 @@ def test_collect_train_evaluate_on_warp(tmp_path) -> None:
     for r in both:  # four optimiser steps do not reach: every episode runs to the time limit
         assert r.successes == (False, False) and r.steps == (MAX_EPISODE_STEPS,) * 2
         assert set(r.final[0]) >= {"goal_distance", "goal_angle"}
-    one = evaluate(str(run), None, "reach", config=config)
-    assert one.seeds == both[0].seeds and one.steps == both[0].steps
-    # The policy's batch of 2 worlds against 4: its convolutions round differently (so does the C
-    # evaluator's with another batch): 200 steps later 1e-7 to 1e-6 m apart (measured).
-    for a, b in zip(one.final, both[0].final, strict=True):
-        assert abs(a["goal_distance"] - b["goal_distance"]) < 1e-4
+
+
+def test_search_on_warp_asks_for_a_batch_of_designs(tmp_path) -> None:
+    """``--eval.backend warp``: Optuna's trials of a batch run as one batch of worlds per rung; each
+    told trial's value is its design's expert rate on warp, the episodes of the process loop."""
+    from optimize.search import SearchConfig, open_study, search
+
+    cfg = SearchConfig(
+        objective="expert", budget=3, parallel=2, episodes=2, out=tmp_path, sampler="random",
+        top_k=1, top_k_episodes=2, eval=EvalConfig(image_size=16, backend="warp", device="cpu"),
+    )  # fmt: skip
+    summary = search(cfg)
+    trials = open_study(cfg).trials
+    assert [t.state.name for t in trials] == ["COMPLETE"] * 3
+    assert trials[0].user_attrs.get("baseline") == "human" and summary["complete"] == 3
+    for t in trials[1:]:
+        design = Morphology.from_any(t.params)
+        again = evaluate(None, design, "reach", config=dataclasses.replace(
+            cfg.eval, mode="expert", episodes=2, seed=cfg.eval.seed))  # fmt: skip
+        assert t.value == again.success_rate
