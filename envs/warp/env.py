@@ -74,6 +74,15 @@ def shorten_batch(q: np.ndarray, max_angle: float) -> np.ndarray:
     return np.where((angle > max_angle)[:, None], short, q)
 
 
+@wp.kernel
+def _to_uint8(rgb: wp.array3d(dtype=wp.vec3), image: wp.array4d(dtype=wp.uint8)):  # type: ignore[valid-type]
+    """The renderer's colours in [0, 1] as uint8 pixels (rounded), on the device."""
+    n, i, j = wp.tid()
+    c = rgb[n, i, j]
+    for k in range(3):
+        image[n, i, j, k] = wp.uint8(wp.clamp(c[k], 0.0, 1.0) * 255.0 + 0.5)
+
+
 class BatchedMorphEnv(gym.vector.VectorEnv):
     """``num_envs`` worlds of one task, each its own design, stepped together on MuJoCo Warp.
 
@@ -90,6 +99,10 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
         autoreset: restart a world on the step after it ended (gymnasium's next-step autoreset);
             ``False`` leaves ended worlds as they are until :meth:`reset` (their steps are not
             counted and their results stay False), as a collection of one episode per world wants.
+        device_images: ``obs["image"]`` is the device's own (N, S, S, 3) uint8 warp array, not a
+            host copy: ``warp.to_torch(obs["image"])`` (or ``warp.to_jax``) shares it without a
+            copy, so that a policy on the same GPU reads the images where they were rendered. The
+            array is overwritten by the next step. The other entries are host arrays.
     """
 
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
@@ -104,6 +117,7 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
         rotation_action: str = "delta",
         max_episode_steps: int = C.MAX_EPISODE_STEPS,
         autoreset: bool = True,
+        device_images: bool = False,
     ) -> None:
         self.task_name = _check_task(task)
         if (
@@ -123,6 +137,7 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
         self.rotation_action = rotation_action
         self.max_episode_steps = int(max_episode_steps)
         self.autoreset = autoreset
+        self.device_images = device_images
         self.single_observation_space = host.observation_space
         self.single_action_space = host.action_space
         self.observation_space = gym.vector.utils.batch_space(host.observation_space, self.num_envs)
@@ -149,7 +164,9 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
                 use_shadows=False,
                 render_skybox=True,
             )
-            self._rgb = wp.zeros((self.num_envs, self.image_size, self.image_size), dtype=wp.vec3)
+            side = (self.num_envs, self.image_size, self.image_size)
+            self._rgb = wp.zeros(side, dtype=wp.vec3)
+            self._image = wp.zeros((*side, 3), dtype=wp.uint8)
         self.q_cmd = np.zeros((self.num_envs, 7))
         self.elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._done = np.zeros(self.num_envs, dtype=bool)
@@ -306,13 +323,15 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
         return obs, success.astype(np.float64), terminated, truncated, info
 
     # ------------------------------------------------------------------ observation
-    def render_onboard(self) -> np.ndarray:
-        """(N, S, S, 3) uint8: every world's onboard image of the current device state."""
+    def render_onboard(self) -> Any:
+        """(N, S, S, 3) uint8: every world's onboard image of the current device state; a NumPy
+        copy, or with ``device_images`` the device array itself (reused by the next render)."""
         with wp.ScopedDevice(self.device):
             mjw.refit_bvh(self.batch.model, self.data, self._render)
             mjw.render(self.batch.model, self.data, self._render)
             mjw.get_rgb(self._render, 0, self._rgb)
-        return (np.clip(_host(self._rgb), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+            wp.launch(_to_uint8, dim=self._rgb.shape, inputs=[self._rgb], outputs=[self._image])
+        return self._image if self.device_images else _host(self._image)
 
     def _observe(self, worlds: np.ndarray) -> dict[str, Any]:
         privileged = [self.hosts[w].privileged() for w in worlds]

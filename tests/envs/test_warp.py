@@ -151,6 +151,17 @@ def test_batched_api_errors_and_autoreset() -> None:
     assert not truncated.any() and (env.elapsed == 0).all()
     assert not np.array_equal(obs["goal"], goal_before)
     env.close()
+    # device_images: the device's own uint8 array, which torch shares without a copy
+    import torch  # noqa: F401 - warp.to_torch needs it
+    import warp
+
+    on_device = BatchedMorphEnv("reach", 2, image_size=16, device="cpu", device_images=True)
+    image = on_device.reset(seed=0)[0]["image"]
+    assert isinstance(image, warp.array) and image.shape == (2, 16, 16, 3)
+    tensor = warp.to_torch(image)
+    assert tensor.data_ptr() == image.ptr
+    np.testing.assert_array_equal(tensor.numpy(), BatchedMorphEnv(
+        "reach", 2, image_size=16, device="cpu").reset(seed=0)[0]["image"])  # fmt: skip
 
 
 def test_batched_ik_equals_minks_qp(batch: BatchedMorphEnv) -> None:
