@@ -117,6 +117,20 @@ HEAD_RADIUS: Final[float] = 0.075  # [m]
 CAMERA_OFFSET: Final[tuple[float, float, float]] = (0.07, 0.0, 0.0)
 CAMERA_PITCH: Final[float] = math.radians(50.0)
 CAMERA_FOVY: Final[float] = 70.0
+#: The camera mount as design variables (beyond the paper; docs/robot.md, "The camera as part of the
+#: design"): deltas added to today's mount, in this order. Forward and up move the camera in the
+#: head's frame [m] (x forward, z up); pitch tilts it further down [rad]. All zero is today's mount.
+CAMERA_PARAMS: Final[tuple[str, ...]] = ("camera_forward", "camera_height", "camera_pitch")
+CAMERA_RANGES: Final[dict[str, tuple[float, float]]] = {
+    "camera_forward": (-0.06, 0.08),  # from the head's centre (0.01 m) to 0.15 m in front of it
+    "camera_height": (-0.04, 0.16),  # from just below the head's centre to 0.16 m on a mast
+    "camera_pitch": (math.radians(-25.0), math.radians(25.0)),  # 25°–75° below horizontal
+}
+CAMERA_UNITS: Final[dict[str, str]] = {
+    "camera_forward": "m",
+    "camera_height": "m",
+    "camera_pitch": "rad",
+}
 
 # ---------------------------------------------------------------------------- scene
 TABLE_HEIGHT: Final[float] = 0.45  # table top above the floor [m]

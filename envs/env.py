@@ -53,16 +53,20 @@ class MorphEnv(gym.Env):
     - ``render_mode``: ``None`` or ``"rgb_array"`` (the external camera ``overview``, 480×640).
     - ``rotation_action``: ``"delta"`` (default, the paper) or ``"target"``: what the action's
       quaternion means (see **Action**).
+    - ``camera_design``: ``False`` (default) or ``True``: the onboard camera's mount is part of the
+      design (beyond the paper): ``"random"`` draws it too, ``morph`` is (10,) (the links, then
+      ``camera_forward, camera_height, camera_pitch``), and a design whose camera is not on
+      today's mount needs it (so that the observation says where the camera is).
 
     **Observation** (``Dict``): ``image`` uint8 (S, S, 3) from camera ``onboard``; ``goal`` (7,) the
-    reach goal pose (xyz [m], quat wxyz), zeros for other tasks; ``task`` (4,) one-hot over
-    ``reach, pick, place, close``; ``morph`` (7,) deltas [m]; ``privileged``, a ``Dict`` of the
-    simulator's ground truth: ``joints`` (8: arm joints [rad], gripper aperture [m]), ``ee`` (9:
-    position, quat wxyz, two finger positions [m]), ``ee_goal`` (7: the task's target ee pose),
-    ``object`` (7: position, quat wxyz), ``contact`` (2: finger–object contact flag, ee–object
-    distance [m]), ``cabinet`` (2: door opening of the left and right cabinet [rad], 0 closed),
-    ``ee_cmd`` (7: the commanded ee pose that the next action displaces, xyz [m], quat wxyz; it
-    leads the measured ``ee`` under load; dataset format 2, docs/dataset.md).
+    reach goal pose (xyz [m], quat wxyz), zeros for other tasks; ``task`` (4,) one-hot over ``reach,
+    pick, place, close``; ``morph`` (7,) deltas [m] ((10,) with ``camera_design``); ``privileged``,
+    a ``Dict`` of the simulator's ground truth: ``joints`` (8: arm joints [rad], gripper aperture
+    [m]), ``ee`` (9: position, quat wxyz, two finger positions [m]), ``ee_goal`` (7: the task's
+    target ee pose), ``object`` (7: position, quat wxyz), ``contact`` (2: finger–object contact
+    flag, ee–object distance [m]), ``cabinet`` (2: door opening of the left and right cabinet [rad],
+    0 closed), ``ee_cmd`` (7: the commanded ee pose that the next action displaces, xyz [m], quat
+    wxyz; it leads the measured ``ee`` under load; dataset format 2, docs/dataset.md).
 
     **Action** (Box (8,)): ``dx, dy, dz`` ee displacement in the world frame, each within ±0.04 m;
     a delta-rotation quaternion ``qw, qx, qy, qz`` (normalised here, a zero vector is no rotation;
@@ -92,13 +96,17 @@ class MorphEnv(gym.Env):
         image_size: int = 150,
         render_mode: str | None = None,
         rotation_action: str = "delta",
+        camera_design: bool = False,
         **unknown: Any,
     ) -> None:
         if unknown:
             raise TypeError(
                 f"unknown keyword argument(s) {sorted(unknown)}; MorphEnv takes "
-                "morph, image_size, render_mode, rotation_action"
+                "morph, image_size, render_mode, rotation_action, camera_design"
             )
+        if not isinstance(camera_design, bool):
+            raise EnvConfigError(f"camera_design must be True or False, got {camera_design!r}")
+        self.camera_design = camera_design
         if rotation_action not in ROTATION_ACTIONS:
             raise EnvConfigError(
                 f"rotation_action {rotation_action!r} is not one of {list(ROTATION_ACTIONS)}"
@@ -133,7 +141,7 @@ class MorphEnv(gym.Env):
                 "image": spaces.Box(0, 255, (self.image_size, self.image_size, 3), np.uint8),
                 "goal": _unit(7),
                 "task": spaces.Box(0.0, 1.0, (len(TASKS),), np.float32),
-                "morph": _unit(7),
+                "morph": _unit(10 if camera_design else 7),
                 "privileged": spaces.Dict({k: _unit(PRIVILEGED_SIZES[k]) for k in PRIVILEGED_KEYS}),
             }
         )
@@ -150,7 +158,13 @@ class MorphEnv(gym.Env):
     def _load(self, morph: Morphology) -> None:
         """Makes ``morph`` the current design: compiled model (cached), data, IK, renderers."""
         self.morph = morph
-        self._morph_obs = morph.to_array().astype(np.float32)
+        if not (self.camera_design or morph.default_camera):
+            raise EnvConfigError(
+                f"design {morph.design_dict()} moves the camera off today's mount: make the env "
+                "with camera_design=True, so that its morph observation holds the mount"
+            )
+        design = morph.design_array() if self.camera_design else morph.to_array()
+        self._morph_obs = design.astype(np.float32)
         model = build_model(morph, self.task_name)
         if model is self.model:
             return
@@ -202,7 +216,7 @@ class MorphEnv(gym.Env):
         if options:
             raise EnvConfigError(f"unknown reset option(s) {sorted(options)}; valid: ['morph']")
         if self.random_morph:
-            self._load(Morphology.sample(self.np_random))
+            self._load(Morphology.sample(self.np_random, camera=self.camera_design))
         mujoco.mj_resetData(self.model, self.data)
         self.task.reset(self.writer, self.np_random)
         self.forward()
@@ -213,7 +227,10 @@ class MorphEnv(gym.Env):
         self._warnings = self.data.warning.number.copy()
         self.controller.reset(self.data)
         self.data.ctrl[self.scene.arm_actuators] = self.controller.q_cmd
-        return {"is_success": False, "sim_unstable": False, "morph": self.morph.to_array()}
+        info_morph = (
+            self._morph_obs.astype(np.float64) if self.camera_design else self.morph.to_array()
+        )
+        return {"is_success": False, "sim_unstable": False, "morph": info_morph}
 
     def _check_action(self, action: Any) -> np.ndarray:
         try:

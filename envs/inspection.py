@@ -46,9 +46,9 @@ if TYPE_CHECKING:
 class InspectConfig:
     """Write the quality sheet of one design."""
 
-    morph: Annotated[str, tyro.conf.arg(help="'human' or a JSON list/dict of link deltas")] = (
-        "human"
-    )
+    morph: Annotated[
+        str, tyro.conf.arg(help="'human' or a JSON list/dict of link (and camera mount) deltas")
+    ] = "human"
     out: Annotated[Path, tyro.conf.arg(help="output folder")] = Path("runs/inspect")
     episodes: Annotated[int, tyro.conf.arg(help="expert episodes per task")] = 10
     reach_points: Annotated[int, tyro.conf.arg(help="workspace points tested for reach")] = 60
@@ -127,7 +127,12 @@ def _episode(
 
 def reachability(morph: Morphology, points: int, seed: int) -> float:
     """Fraction of reach-workspace points (gripper down) that reset-time IK reaches."""
-    env = cast("MorphEnv", gym.make(ENV_IDS["reach"], morph=morph, image_size=16).unwrapped)
+    env = cast(
+        "MorphEnv",
+        gym.make(
+            ENV_IDS["reach"], morph=morph, image_size=16, camera_design=not morph.default_camera
+        ).unwrapped,
+    )
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     reached = 0
@@ -149,17 +154,35 @@ def reachability(morph: Morphology, points: int, seed: int) -> float:
     return reached / points
 
 
+def camera_pose(morph: Morphology) -> dict[str, Any]:
+    """The onboard camera's mount: its offset from the head's centre [m] (x forward, z up), its
+    pitch below horizontal [deg], its field of view [deg], and the deltas from today's mount."""
+    forward, side, up = C.CAMERA_OFFSET
+    return {
+        "offset_m": [forward + morph.camera_forward, side, up + morph.camera_height],
+        "pitch_deg": float(np.degrees(C.CAMERA_PITCH + morph.camera_pitch)),
+        "fovy_deg": C.CAMERA_FOVY,
+        "deltas": {k: getattr(morph, k) for k in C.CAMERA_PARAMS},
+    }
+
+
 def inspect(cfg: InspectConfig) -> dict[str, Any]:
     """Builds the sheet; returns what ``sheet.json`` holds."""
     morph = parse_morph(cfg.morph)
     assert isinstance(morph, Morphology)
     cfg.out.mkdir(parents=True, exist_ok=True)
     sheet: dict[str, Any] = {"morph": morph.to_dict(), "lengths": morph.lengths(), "tasks": {}}
+    sheet["camera"] = camera_pose(morph)
+    camera_design = not morph.default_camera  # a moved camera is in the design (MorphEnv)
     tiles: list[np.ndarray] = []
     bar = tqdm(total=len(TASKS) * cfg.episodes, desc="inspect", unit="episode")
     for task in TASKS:
         env = gym.make(
-            ENV_IDS[task], morph=morph, image_size=cfg.image_size, render_mode="rgb_array"
+            ENV_IDS[task],
+            morph=morph,
+            image_size=cfg.image_size,
+            render_mode="rgb_array",
+            camera_design=camera_design,
         )
         expert = make_expert(env)
         u = cast("MorphEnv", env.unwrapped)
@@ -190,6 +213,14 @@ def _markdown(sheet: dict[str, Any], cfg: InspectConfig) -> str:
     lines = ["# Design quality sheet", "", "| link | delta [m] | length [m] |", "|---|---|---|"]
     lines += [
         f"| {k} | {sheet['morph'][k]:+.3f} | {sheet['lengths'][k]:.3f} |" for k in sheet["morph"]
+    ]
+    cam = sheet["camera"]
+    x, _, z = cam["offset_m"]
+    lines += [
+        "",
+        f"Onboard camera: {x:.3f} m forward and {z:+.3f} m up from the head's centre, pitched "
+        f"{cam['pitch_deg']:.1f}° down, {cam['fovy_deg']:g}° field of view"
+        + ("" if all(v == 0 for v in cam["deltas"].values()) else " (moved from today's mount)"),
     ]
     lines += [
         "",

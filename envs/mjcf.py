@@ -362,10 +362,12 @@ def _add_robot(spec: mujoco.MjSpec, morph: Morphology) -> None:
         size=[C.HEAD_RADIUS, 0, 0],
         rgba=_RGBA_ROBOT,
     )
+    # The mount is part of the design (its deltas are zero on today's mount: the same numbers).
+    forward, _, up = C.CAMERA_OFFSET
     head.add_camera(
         name="onboard",
-        pos=list(C.CAMERA_OFFSET),
-        quat=list(_pitch_down_quat(C.CAMERA_PITCH)),
+        pos=[forward + morph.camera_forward, C.CAMERA_OFFSET[1], up + morph.camera_height],
+        quat=list(_pitch_down_quat(C.CAMERA_PITCH + morph.camera_pitch)),
         fovy=C.CAMERA_FOVY,
     )
     head.add_geom(  # the lens, visual only
