@@ -26,6 +26,7 @@ import tyro
 from tqdm import tqdm
 
 from morphgym import constants as C
+from morphgym.constants import LINKS
 from morphgym.dataset import (
     Episode,
     episode_groups,
@@ -40,7 +41,7 @@ from morphgym.errors import EnvConfigError
 from morphgym.experts import make_expert
 from morphgym.experts.place import INSERT_TOL, RELEASE_EARLY, check_insert_tol
 from morphgym.mjcf import TASKS, build_model
-from morphgym.morphology import Morphology
+from morphgym.morphology import DESIGN_VARIABLES, Morphology
 from morphgym.registration import ENV_IDS
 from morphgym.rendering import side_by_side
 from morphgym.schema import FORMAT_VERSION
@@ -99,6 +100,13 @@ class CollectConfig:
         Literal["fast", "slerp"],
         tyro.conf.arg(help="expert's turn: fast (at once) or slerp (spread along the approach)"),
     ] = "fast"
+    camera_design: Annotated[
+        bool,
+        tyro.conf.arg(
+            help="the camera mount is part of the design: --morph random draws it too and the "
+            "dataset's morph holds it (10 values; beyond the paper, docs/robot.md)"
+        ),
+    ] = False
     insert_tol: Annotated[
         float | None,
         tyro.conf.arg(
@@ -121,12 +129,21 @@ class CollectConfig:
             if not (np.isfinite(value) and value >= 0) or (name == "kick_prob" and value > 1):
                 bound = "in [0, 1]" if name == "kick_prob" else ">= 0"
                 raise EnvConfigError(f"{name} must be {bound}, got {value}")
+        if self.backend == "warp" and self.camera_design:
+            raise EnvConfigError(
+                "camera_design on backend 'warp': the warp backend batches link designs only "
+                "so far; collect camera designs with backend 'process' or 'ray'"
+            )
         if self.backend == "warp" and self.workers != 1:
             raise EnvConfigError(
                 f"workers={self.workers} with backend 'warp': a warp unit is one batch of "
                 "--unit-size worlds in this process; set --unit-size for more at once"
             )
-        parse_morph(self.morph)  # fail early on a bad design
+        design = parse_morph(self.morph)  # fail early on a bad design
+        if isinstance(design, Morphology) and not (design.default_camera or self.camera_design):
+            raise EnvConfigError(
+                f"--morph {self.morph} moves the camera off today's mount: add --camera-design"
+            )
         if self.insert_tol is not None:
             check_insert_tol(self.insert_tol, self.task)
 
@@ -142,6 +159,8 @@ class CollectConfig:
         key = {k: getattr(self, k) for k in ("task", "morph", "seed", "image_size", "unit_size")}
         if self.backend == "warp":  # its images come from another renderer: never one folder
             key["renderer"] = WARP_RENDERER
+        if self.camera_design:  # the camera mount varies too (2026-12-21): (10,) morph
+            key["camera_design"] = True
         key |= {k: getattr(self, k) for k in NOISE_FIELDS if getattr(self, k)}
         if self.rotation_schedule != "fast":
             key["rotation_schedule"] = self.rotation_schedule
@@ -172,13 +191,29 @@ _ENVS: dict[tuple, tuple[gym.Env, Any]] = {}  # per worker process: env and expe
 
 
 def _env_and_expert(
-    task: str, morph: str, image_size: int, schedule: str = "fast", insert_tol: float | None = None
+    task: str,
+    morph: str,
+    image_size: int,
+    schedule: str = "fast",
+    insert_tol: float | None = None,
+    camera_design: bool = False,
 ) -> tuple[gym.Env, Any]:
-    key = (task, morph, image_size, schedule, insert_tol)
+    key = (task, morph, image_size, schedule, insert_tol, camera_design)
     if key not in _ENVS:
-        env = gym.make(ENV_IDS[task], morph=parse_morph(morph), image_size=image_size)
+        env = gym.make(
+            ENV_IDS[task],
+            morph=parse_morph(morph),
+            image_size=image_size,
+            camera_design=camera_design,
+        )
         _ENVS[key] = (env, make_expert(env, schedule, insert_tol))
     return _ENVS[key]
+
+
+def design_variables(camera_design: bool) -> list[str]:
+    """The names of a dataset's ``morph`` columns (root attribute ``design_variables``; a shard
+    without it holds the seven links)."""
+    return list(DESIGN_VARIABLES if camera_design else LINKS)
 
 
 def noisy_action(
@@ -226,6 +261,7 @@ def run_unit(cfg_key: dict[str, Any], unit: int, out: str) -> dict[str, Any]:
         cfg_key["image_size"],
         cfg_key.get("rotation_schedule", "fast"),
         cfg_key.get("insert_tol"),
+        cfg_key.get("camera_design", False),
     )
     first = cfg_key["seed"] + unit * cfg_key["unit_size"]
     kept, attempts, steps, t0 = [], [], 0, time.perf_counter()
@@ -249,7 +285,13 @@ def run_unit(cfg_key: dict[str, Any], unit: int, out: str) -> dict[str, Any]:
     write_shard(
         Path(out) / shard_name(unit),
         kept,
-        {**stats, "config": cfg_key, "backend": "mujoco", "renderer": RENDERER},
+        {
+            **stats,
+            "config": cfg_key,
+            "backend": "mujoco",
+            "renderer": RENDERER,
+            "design_variables": design_variables(cfg_key.get("camera_design", False)),
+        },
         ENV_IDS[cfg_key["task"]],
         cfg_key["image_size"],
     )

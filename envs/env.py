@@ -163,8 +163,7 @@ class MorphEnv(gym.Env):
                 f"design {morph.design_dict()} moves the camera off today's mount: make the env "
                 "with camera_design=True, so that its morph observation holds the mount"
             )
-        design = morph.design_array() if self.camera_design else morph.to_array()
-        self._morph_obs = design.astype(np.float32)
+        self._morph_obs = self.design_vector.astype(np.float32)
         model = build_model(morph, self.task_name)
         if model is self.model:
             return
@@ -181,6 +180,12 @@ class MorphEnv(gym.Env):
         if self._overview is not None:
             self._overview.set_model(model)
         self._warnings = self.data.warning.number.copy()
+
+    @property
+    def design_vector(self) -> np.ndarray:
+        """The current design as the ``morph`` observation holds it, float64: the seven link
+        deltas, and with ``camera_design`` the camera mount's three after them."""
+        return self.morph.design_array() if self.camera_design else self.morph.to_array()
 
     def _close_renderers(self) -> None:
         for renderer in (self._onboard, self._overview):
@@ -227,10 +232,7 @@ class MorphEnv(gym.Env):
         self._warnings = self.data.warning.number.copy()
         self.controller.reset(self.data)
         self.data.ctrl[self.scene.arm_actuators] = self.controller.q_cmd
-        info_morph = (
-            self._morph_obs.astype(np.float64) if self.camera_design else self.morph.to_array()
-        )
-        return {"is_success": False, "sim_unstable": False, "morph": info_morph}
+        return {"is_success": False, "sim_unstable": False, "morph": self.design_vector}
 
     def _check_action(self, action: Any) -> np.ndarray:
         try:

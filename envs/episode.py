@@ -123,9 +123,7 @@ def record_episode(
     begun: list[Episode] = []  # at the reset, which draws the design of a random-design env
 
     def begin(obs: Obs, info: dict[str, Any]) -> None:
-        begun.append(
-            Episode(u.task_name, seed, u.morph.to_array(), mjcf_sha1(u.morph, u.task_name))
-        )
+        begun.append(Episode(u.task_name, seed, u.design_vector, mjcf_sha1(u.morph, u.task_name)))
         begun[0].final = obs
 
     def act(obs: Obs) -> np.ndarray:

@@ -38,6 +38,8 @@ from prism.schema import (
     DATASET_FORMAT,
     DATASET_FORMAT_VERSIONS,
     LOWDIM_WIDTHS,
+    MORPH_DIM,
+    MORPH_DIMS,
     PRIVILEGED_SIZES,
     privileged_columns,
 )
@@ -63,6 +65,25 @@ _LOWDIM_PARTS: dict[str, list[tuple[str, int]]] = {
     "privileged": [(f"obs/privileged/{key}", w) for key, w in PRIVILEGED_SIZES.items()],
     "action": [("actions", ACTION_DIM)],
 }
+
+
+def _parts(morph_width: int) -> dict[str, list[tuple[str, int]]]:
+    """`_LOWDIM_PARTS` for a dataset whose morph has `morph_width` columns."""
+    return {**_LOWDIM_PARTS, "morph": [("obs/morph", morph_width)]}
+
+
+def _morph_width(group: h5py.Group, where: str) -> int:
+    """The width of an episode's `obs/morph` (7 links, or 10 with the camera mount)."""
+    if "obs/morph" not in group or len(group["obs/morph"].shape) != 2:
+        return MORPH_DIM  # the schema check reports what is wrong
+    width = int(group["obs/morph"].shape[1])
+    if width not in MORPH_DIMS:
+        raise DatasetError(
+            f"{where}: morph has {width} columns, expected one of {list(MORPH_DIMS)} (the seven "
+            "links, or the links and the camera mount)"
+        )
+    return width
+
 
 LOWDIM_BYTES = 4 * sum(_WIDTHS.values())
 """Bytes a sample's low-dimensional arrays take in memory: 68 float32 (goal 7, task 4, morph 7,
@@ -146,12 +167,12 @@ def _check_root(f: h5py.File, path: Path) -> int:
     return size
 
 
-def _check_episode(group: h5py.Group, where: str, size: int) -> int:
+def _check_episode(group: h5py.Group, where: str, size: int, morph_width: int = MORPH_DIM) -> int:
     """Check an episode's datasets against the schema from their metadata alone; return T."""
     steps = _attribute(group, "num_steps")
     if not isinstance(steps, int) or steps < 0:
         raise DatasetError(f"{where}: num_steps attribute is {steps!r}, expected an int >= 0")
-    for name, parts in _LOWDIM_PARTS.items():
+    for name, parts in _parts(morph_width).items():
         for path, width in parts:
             if path not in group:
                 raise DatasetError(f"{where}: dataset {path!r} is missing")
@@ -304,6 +325,7 @@ class PrismDataset(torch.utils.data.Dataset):
         self.files = dataset_files(source)
         self.load_images = load_images
         self.image_size = 0
+        self.morph_width = 0  # 7, or 10 where the camera mount is part of the design
         self._episodes: list[tuple[int, str]] = []  # (file index, path of its images)
         lengths: list[int] = []
         trajectory: list[bool] = []  # per episode: its steps follow each other (`chunk_rows`)
@@ -322,7 +344,16 @@ class PrismDataset(torch.utils.data.Dataset):
                     relabelled = kind == RELABELLED
                     if successful_only and not relabelled and _attribute(group, "success") is False:
                         continue
-                    steps = _check_episode(group, f"{path}:/data/{name}", size)
+                    where = f"{path}:/data/{name}"
+                    width = _morph_width(group, where)
+                    if self.morph_width and width != self.morph_width:
+                        raise DatasetError(
+                            f"{where}: morph has {width} columns where the episodes before had "
+                            f"{self.morph_width}; one dataset holds designs of one kind (with the "
+                            "camera mount or without)"
+                        )
+                    self.morph_width = width
+                    steps = _check_episode(group, where, size, width)
                     if steps == 0:
                         continue
                     self._episodes.append((file_index, f"data/{name}/obs/image"))
@@ -350,13 +381,14 @@ class PrismDataset(torch.utils.data.Dataset):
     def _read_lowdim(self, lengths: list[int]) -> dict[str, np.ndarray]:
         """The episodes' (steps `lengths`) low-dimensional arrays, each episode read straight
         into its rows of one (N, width) array: no second copy, so no peak above what is kept."""
-        lowdim = {key: np.empty((sum(lengths), w), np.float32) for key, w in _WIDTHS.items()}
+        widths = {**_WIDTHS, "morph": self.morph_width}
+        lowdim = {key: np.empty((sum(lengths), w), np.float32) for key, w in widths.items()}
         rows = zip(self._episodes, np.cumsum([0, *lengths[:-1]]), lengths, strict=True)
         for file_index, episodes in itertools.groupby(rows, key=lambda row: row[0][0]):
             with _open(self.files[file_index]) as f:
                 for (_, image_path), start, steps in episodes:
                     group = f[image_path.removesuffix("/obs/image")]
-                    for key, parts in _LOWDIM_PARTS.items():
+                    for key, parts in _parts(self.morph_width).items():
                         column = 0
                         for path, width in parts:
                             lowdim[key][start : start + steps, column : column + width] = group[

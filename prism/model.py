@@ -24,7 +24,6 @@ from prism.schema import (
     ACTION_QUAT,
     ACTION_XYZ,
     GOAL_DIM,
-    MORPH_DIM,
     PRIVILEGED_DIM,
     TASK_DIM,
     privileged_columns,
@@ -241,7 +240,8 @@ class MagicModel(nn.Module):
             cfg.image_encoder, h, cfg.embed_dim, cfg.coord_channels, cfg.task_film, len(onboard)
         )
         self.privileged_encoder = mlp([PRIVILEGED_DIM + TASK_DIM, h, h, cfg.embed_dim])
-        self.morph_encoder = mlp([MORPH_DIM, h, cfg.morph_dim])
+        # the links (MORPH_DIM), or the links and the camera mount: the width the data had
+        self.morph_encoder = mlp([len(stats.morph_mean), h, cfg.morph_dim])
         # k actions side by side: with k = 1 the paper's head, weights and checkpoints unchanged
         self.head = mlp([cfg.embed_dim + cfg.morph_dim, h, h, ACTION_DIM * cfg.action_chunk])
         # The auxiliary state head reads privileged entries back from (z_R, z_M): z_M because

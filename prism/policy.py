@@ -35,10 +35,15 @@ _INPUTS: dict[str, tuple[str, ...]] = {
 
 
 def observation_batch(
-    obs: Mapping[str, Any], mode: Mode, image_size: int, proprioception: bool = False
+    obs: Mapping[str, Any],
+    mode: Mode,
+    image_size: int,
+    proprioception: bool = False,
+    morph_width: int = LOWDIM_WIDTHS["morph"],
 ) -> tuple[dict[str, np.ndarray], bool]:
     """Check an env observation (one, or a batch with a leading axis B) and make a model batch;
-    `proprioception`: onboard mode reads `privileged` too (`model.onboard_state`).
+    `proprioception`: onboard mode reads `privileged` too (`model.onboard_state`); `morph_width`:
+    the design vector the policy was trained on (7 links, or 10 with the camera mount).
 
     Returns:
         `(batch, single)`: arrays with a leading axis B, and whether `obs` was one observation.
@@ -68,7 +73,7 @@ def observation_batch(
             expected = value.shape[-1:]
         else:
             value = np.asarray(obs[key], dtype=np.float32)
-            expected = (LOWDIM_WIDTHS[key],)
+            expected = (morph_width if key == "morph" else LOWDIM_WIDTHS[key],)
         given = value.shape
         value = value[None] if single else value
         if value.ndim != len(expected) + 1 or value.shape[1:] != expected:
@@ -201,7 +206,9 @@ class Policy:
                 f"use mode={other!r}"
             )
         proprioception = bool(self.model.cfg.onboard_state)  # R reads privileged entries
-        batch, single = observation_batch(obs, mode, self.stats.image_size, proprioception)
+        batch, single = observation_batch(
+            obs, mode, self.stats.image_size, proprioception, len(self.stats.morph_mean)
+        )
         model = self.model
         cnn = self._cnn() if mode == "onboard" else None
         with torch.inference_mode():

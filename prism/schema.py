@@ -40,6 +40,10 @@ PRIVILEGED_DIM = sum(PRIVILEGED_SIZES.values())  # 42
 GOAL_DIM = 7  # reach goal pose: xyz [m], quat wxyz; zeros for other tasks
 TASK_DIM = len(TASKS)
 MORPH_DIM = 7  # link deltas [m], torso … gripper
+MORPH_DIMS = (7, 10)
+"""The widths a dataset's ``morph`` may have: the seven links, or (beyond the paper, collected with
+``--camera-design``) the links and the camera mount's three deltas after them; one dataset holds
+one width, and a policy acts on the width it was trained on."""
 ACTION_DIM = 8  # dx, dy, dz [m], delta quaternion wxyz, finger (0 closed … 1 open)
 
 ACTION_XYZ = slice(0, 3)

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from prism.errors import CheckpointError, DatasetError
-from prism.schema import ACTION_DIM, ACTION_QUAT, GOAL_DIM, MORPH_DIM, PRIVILEGED_DIM
+from prism.schema import ACTION_DIM, ACTION_QUAT, GOAL_DIM, MORPH_DIM, MORPH_DIMS, PRIVILEGED_DIM
 
 MIN_STD = 1e-6
 """Spreads below this are replaced by 1 (the feature is only centred)."""
@@ -59,6 +59,8 @@ class Statistics:
 
     def __post_init__(self) -> None:
         for name, width in _WIDTHS.items():
+            if name == "morph" and len(self.morph_mean) in MORPH_DIMS:
+                width = len(self.morph_mean)  # the links, or the links and the camera mount
             for suffix in ("_mean", "_std"):
                 values = getattr(self, name + suffix)
                 if len(values) != width or not np.all(np.isfinite(values)):

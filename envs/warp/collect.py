@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from morphgym.collect import NOISE_FIELDS, noisy_action, parse_morph
+from morphgym.collect import NOISE_FIELDS, design_variables, noisy_action, parse_morph
 from morphgym.dataset import Episode, shard_name, write_shard
 from morphgym.experts import make_expert
 from morphgym.mjcf import mjcf_sha1
@@ -96,5 +96,6 @@ def run_unit_warp(
         "wall_s": time.perf_counter() - t0,
     }
     attrs = {**stats, "config": cfg_key, "backend": "warp", "renderer": RENDERER}
+    attrs["design_variables"] = design_variables(False)  # the warp batch holds link designs
     write_shard(Path(out) / shard_name(unit), kept, attrs, ENV_IDS[task], cfg_key["image_size"])
     return stats

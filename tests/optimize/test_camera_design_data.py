@@ -1,0 +1,71 @@
+"""Data and policy across camera mounts (issue 38 part 2): a collection that draws the mount with
+the links, its (10,) design vector in the dataset, PRISM reading the longer vector and acting on
+it, and the mistakes refused with errors that say what to do."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from morphgym import EnvConfigError
+from morphgym.collect import CollectConfig, collect
+from morphgym.dataset import episode_groups, read_shard_attrs, shard_paths
+from morphgym.morphology import DESIGN_VARIABLES
+from prism import PRISMConfig, PrismDataset, Trainer, load_policy
+from prism.errors import DatasetError, ObservationError
+
+
+def _collect(out, camera_design: bool) -> None:
+    collect(
+        CollectConfig(
+            task="reach",
+            episodes=2,
+            unit_size=2,
+            image_size=16,
+            out=out,
+            camera_design=camera_design,
+        )
+    )
+
+
+def test_collect_train_and_act_across_camera_mounts(tmp_path) -> None:
+    data = tmp_path / "cameras"
+    _collect(data, camera_design=True)
+    attrs = read_shard_attrs(shard_paths(data)[0])
+    assert attrs["design_variables"] == list(DESIGN_VARIABLES)
+    mounts = []
+    for g in episode_groups(data):
+        assert g["obs/morph"].shape[1] == 10 and len(g.attrs["morph"]) == 10
+        np.testing.assert_allclose(g["obs/morph"][0], g.attrs["morph"], atol=1e-6)
+        mounts.append(tuple(g.attrs["morph"][7:]))
+    assert len(set(mounts)) == len(mounts)  # each attempt drew its own mount
+    dataset = PrismDataset(data)
+    assert dataset.morph_width == 10 and dataset.lowdim["morph"].shape[1] == 10
+    run = tmp_path / "run"
+    cfg = PRISMConfig(out=run, steps=2, batch_size=8, device="cpu", num_workers=0, progress=False)
+    Trainer(cfg).fit(dataset)
+    policy = load_policy(run)
+    env = gym.make("MorphReach-v0", morph="random", image_size=16, camera_design=True)
+    obs, _ = env.reset(seed=7)
+    assert policy.act(obs).shape == (8,)
+    links_only = dict(obs, morph=obs["morph"][:7])
+    with pytest.raises(ObservationError, match=r"morph has shape \(7,\); expected \(10,\)"):
+        policy.act(links_only)
+
+    plain = tmp_path / "links"
+    _collect(plain, camera_design=False)
+    assert read_shard_attrs(shard_paths(plain)[0])["design_variables"][-1] == "gripper"
+    assert PrismDataset(plain).morph_width == 7
+    with pytest.raises(DatasetError, match="one dataset holds designs of one kind"):
+        PrismDataset([plain, data])
+
+
+def test_a_moved_camera_needs_the_setting() -> None:
+    with pytest.raises(EnvConfigError, match="add --camera-design"):
+        CollectConfig(task="reach", morph='{"camera_pitch": 0.2}')
+    with pytest.raises(EnvConfigError, match="camera_design on backend 'warp'"):
+        CollectConfig(task="reach", backend="warp", camera_design=True)
+    moved = CollectConfig(task="reach", morph='{"camera_pitch": 0.2}', camera_design=True)
+    assert moved.dataset_key()["camera_design"] is True
+    assert "camera_design" not in CollectConfig(task="reach").dataset_key()
