@@ -19,6 +19,7 @@ import morphgym
 from morphgym.constants import MAX_EPISODE_STEPS
 from morphgym.morphology import MorphLike, Morphology
 from morphgym.workers import WorkerPool
+from optimize.design_space import needs_camera
 from optimize.errors import OptimizeError
 
 if TYPE_CHECKING:
@@ -172,10 +173,16 @@ def _run_batch(
     env_id = morphgym.ENV_IDS[task]
     image_size = image_size_for(image_size, policy)
     n = min(envs_per_worker, len(seeds))
-    # A policy trained with target orientations runs in an env that reads them as such.
+    # A policy trained with target orientations runs in an env that reads them as such; one
+    # trained on designs with the camera mount, or a design with a moved camera, in an env whose
+    # morph observation holds the mount.
     rotation_action = "delta" if policy is None else policy.rotation_action
     vec = morphgym.make_vec(
-        env_id, [morph] * n, image_size=image_size, rotation_action=rotation_action
+        env_id,
+        [morph] * n,
+        image_size=image_size,
+        rotation_action=rotation_action,
+        camera_design=needs_camera(morph, policy),
     )
     envs = vec.envs
     experts = [morphgym.make_expert(e) for e in envs] if mode == "expert" else None
@@ -382,9 +389,9 @@ def evaluate(
 
         return evaluate_designs(policy, [morph], task, cfg, cfg.device)[0]
     n, workers, mode = cfg.episodes_for(task), cfg.workers, cfg.mode
-    design = tuple(
-        Morphology.human().to_array() if morph is None else Morphology.from_any(morph).to_array()
-    )
+    m = Morphology.human() if morph is None else Morphology.from_any(morph)
+    # The seven links, or with a moved camera (beyond the paper) the links and the mount.
+    design = tuple(m.to_array() if m.default_camera else m.design_array())
     seeds = list(range(cfg.seed, cfg.seed + n))
     args = (_policy_argument(policy, cfg), mode, design, task)
     calls = [

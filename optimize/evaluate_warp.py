@@ -60,6 +60,11 @@ def evaluate_designs(
     if not morphs:
         raise EvaluationError("evaluate_designs needs at least one design")
     designs = [Morphology.human() if m is None else Morphology.from_any(m) for m in morphs]
+    if not all(d.default_camera for d in designs):
+        raise EvaluationError(
+            "designs with a moved camera are not on the warp backend yet (it batches link "
+            "designs); evaluate them with backend 'process' or 'ray'"
+        )
     episodes = config.episodes_for(task)
     acting = None if policy is None else _acting(_policy_argument(policy, config), config)
     worlds = [(d, k) for d in range(len(designs)) for k in range(episodes)]

@@ -1,14 +1,12 @@
 """``magic report``: the best designs of a search against the human-expert design, as a folder.
 
-Writes under ``--out``: ``report.md`` (the page), ``report.json`` (its numbers), ``history.png`` (value
-per trial, running best, human baseline), ``importances.png`` (Optuna parameter importances, when the
-study is large enough), ``lengths.png`` (link lengths of the best and the human design),
-``designs.png`` (overview and onboard view of the human and the best design at the reset of each
-task) and ``human.mp4`` / ``best.mp4`` (a rollout of each: overview | onboard, one episode per task).
-
-Success rates come from ``best.json`` and the trials' own records where they hold the asked number
-of episodes, and are re-evaluated with :func:`optimize.search.surrogate` otherwise, always on the
-same episode seeds for every design (a paired comparison).
+Writes under ``--out``: ``report.md`` (the page; with the camera mount's table where it varied),
+``report.json`` (its numbers), ``history.png`` (value per trial, running best, human baseline),
+``importances.png`` (Optuna's, when the study is large enough), ``lengths.png`` (link lengths of the
+best and the human design), ``designs.png`` (overview and onboard view of both at each task's reset)
+and ``human.mp4`` / ``best.mp4`` (a rollout of each: overview | onboard, one episode per task).
+Success rates come from ``best.json`` and the trials' own records where they hold the asked number of
+episodes, else from :func:`optimize.search.surrogate_results`, on the same seeds for every design.
 """
 
 from __future__ import annotations
@@ -35,6 +33,7 @@ import morphgym
 from morphgym import BASE_LENGTHS, DELTA_RANGES, LINKS, Morphology, side_by_side
 from morphgym.constants import CONTROL_HZ, OVERVIEW_SIZE
 from morphgym.episode import Act, EpisodeResult, rollout
+from optimize.design_space import camera_table, needs_camera
 from optimize.errors import OptimizeError
 from optimize.evaluate import HELD_OUT_SEED, image_size_for, wilson_interval
 from optimize.pruning import cost_lines, total_env_steps, trial_costs
@@ -318,6 +317,7 @@ def replay(
                 image_size=image_size_for(scfg.eval.image_size, policy),
                 render_mode="rgb_array",
                 rotation_action="delta" if policy is None else policy.rotation_action,
+                camera_design=needs_camera(morph, policy),
             ) as env:
                 result = _replay_episode(env, scfg, policy, writer, steps, firsts)
             if writer is not None:
@@ -445,7 +445,7 @@ def _markdown(
         lines.append(f"| {d.name} | {trial} | {cells} | {d.mean:.2f} | {_fmt(d.search_value)} |")
     lines += _why_lines([human, *top], tasks)
     same = best.trial is not None and best.trial == human.trial
-    deltas = ", ".join(f"{k} {v:+.3f}" for k, v in best.morph.to_dict().items())
+    deltas = ", ".join(f"{k} {v:+.3f}" for k, v in best.morph.design_dict().items())
     lines += [
         "",
         "The best design is the human design: no design of this study beat it."
@@ -464,6 +464,7 @@ def _markdown(
         lo, hi = DELTA_RANGES[k]
         cols = " | ".join(f"{getattr(d.morph, k):+.3f} | {d.morph.lengths()[k]:.3f}" for d in top)
         lines.append(f"| {k} | {lo:+.2f} … {hi:+.2f} | {BASE_LENGTHS[k]:.3f} | {cols} |")
+    lines += camera_table(top, scfg.design)
     lines += [
         "",
         "![link lengths of the human and the best design](lengths.png)",
@@ -558,7 +559,7 @@ def write_report(cfg: ReportConfig, search: SearchConfig | None = None) -> Path:
             {
                 "name": d.name,
                 "trial": d.trial,
-                "morph": d.morph.to_dict(),
+                "morph": d.morph.design_dict(),
                 "lengths": d.morph.lengths(),
                 "search_value": d.search_value,
                 "per_task": {

@@ -28,8 +28,9 @@ import optuna.storages.journal
 import tyro
 from tqdm import tqdm
 
-from morphgym import DELTA_RANGES, LINKS, TASKS, Morphology
+from morphgym import TASKS, Morphology
 from morphgym.workers import WorkerPool
+from optimize.design_space import DESIGNS, Design, baseline, suggest
 from optimize.errors import SearchError
 from optimize.evaluate import HELD_OUT_SEED, SCORES, EvalConfig, EvalResult, Score, evaluate
 from optimize.pruning import (
@@ -52,6 +53,7 @@ TASK_GROUPS: dict[str, tuple[str, ...]] = {
     "all": TASKS,
 }
 Objective = Callable[[Morphology], float]
+PRUNERS = ("none", "halving", "hyperband")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,6 +79,9 @@ class SearchConfig:
     parallel: Annotated[
         int, tyro.conf.arg(help="designs evaluated at once (processes; warp: designs per batch)")
     ] = 1
+    design: Annotated[
+        Design, tyro.conf.arg(help="what varies: links (paper), camera (on human links), both")
+    ] = "links"
     sampler: Annotated[
         Literal["tpe", "gp", "cmaes", "random", "vizier"],
         tyro.conf.arg(help="Optuna sampler (vizier: OSS Vizier, extra morphgym[vizier])"),
@@ -109,8 +114,7 @@ class SearchConfig:
     eval: Annotated[
         EvalConfig,
         tyro.conf.arg(
-            help="how a design's episodes run; its mode is --objective, its episodes --episodes, "
-            "its first seed 1e6 + --seed"
+            help="how episodes run; mode: --objective, episodes, first seed 1e6 + --seed"
         ),
     ] = dataclasses.field(default_factory=EvalConfig)
 
@@ -124,12 +128,9 @@ class SearchConfig:
                 raise SearchError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.reduction_factor < 2:
             raise SearchError(f"reduction_factor must be >= 2, got {self.reduction_factor}")
-        if self.score not in SCORES:
-            raise SearchError(f"score {self.score!r} is not one of {list(SCORES)}")
-        if self.pruner not in ("none", "halving", "hyperband"):
-            raise SearchError(
-                f"pruner {self.pruner!r} is not one of ['none', 'halving', 'hyperband']"
-            )
+        for name, valid in (("score", SCORES), ("pruner", PRUNERS), ("design", DESIGNS)):
+            if getattr(self, name) not in valid:
+                raise SearchError(f"{name} {getattr(self, name)!r} is not one of {list(valid)}")
         # What a design is scored on is the search's own: the objective's branch on its held-out
         # seeds. Set, not checked, so that a replaced objective or seed carries into ``eval``.
         seed, mode = HELD_OUT_SEED + self.seed, self.objective
@@ -307,10 +308,6 @@ def _rung(
     return surrogate_results(cfg, morph, stop - first, evaluator, first)
 
 
-def _suggest(trial: optuna.Trial) -> dict[str, float]:
-    return {link: trial.suggest_float(link, *DELTA_RANGES[link]) for link in LINKS}
-
-
 def search(
     cfg: SearchConfig, objective: Objective | None = None, evaluator: Evaluator | None = None
 ) -> dict[str, Any]:
@@ -345,7 +342,7 @@ def run_study(
     _check_same_values(cfg, study)
     study.set_user_attr("config", cfg.to_stored())  # how the report re-evaluates and replays
     if not study.trials:
-        study.enqueue_trial(Morphology.human().to_dict(), user_attrs={"baseline": "human"})
+        study.enqueue_trial(baseline(cfg.design), user_attrs={"baseline": "human"})
     finished = [t for t in study.trials if t.state.is_finished()]
     room = max(cfg.budget - len(finished), 0)
     orphans = [t for t in study.trials if is_orphan(t)][:room]
@@ -354,7 +351,9 @@ def run_study(
         trial = adopt(study, frozen)
         if trial is not None:
             results, reported = stored_results(frozen), frozen.last_step or 0
-            resumed.append(Progress(trial, _suggest(trial), results, reported, cfg.score))
+            resumed.append(
+                Progress(trial, suggest(trial, cfg.design), results, reported, cfg.score)
+            )
     todo = room - len(resumed)
     if finished or resumed:
         print(
@@ -404,7 +403,7 @@ class _Loop:
                     while todo > 0 and len(self.running) < cfg.parallel:
                         trial = self.study.ask()
                         trial.set_user_attr("owner", owner())
-                        p = Progress(trial, _suggest(trial), score=cfg.score)
+                        p = Progress(trial, suggest(trial, cfg.design), score=cfg.score)
                         self.live[trial.number] = p
                         self._next(pool, p)
                         todo -= 1
@@ -536,7 +535,7 @@ def summarize(
     human = next((t for t in complete if t.user_attrs.get("baseline") == "human"), None)
     rows, top_k_steps = [], 0
     for trial in complete[: cfg.top_k]:
-        morph = Morphology.from_any({k: trial.params[k] for k in LINKS})
+        morph = Morphology.from_any(trial.params)
         diagnostics: dict[str, Any] = {}
         if objective is None:
             results = surrogate_results(cfg, morph, cfg.top_k_episodes, evaluator)
@@ -553,7 +552,7 @@ def summarize(
                 "value": value,
                 "per_task": per_task,
                 "diagnostics": diagnostics,
-                "morph": morph.to_dict(),
+                "morph": morph.design_dict(),  # the mount too, where it moved
                 "lengths": morph.lengths(),
             }
         )

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import optuna
 
 from morphgym import Morphology
+from optimize.design_space import suggest
 from optimize.pruning import Progress, owner
 
 if TYPE_CHECKING:
@@ -57,7 +58,7 @@ def run_batched(loop: _Loop, resumed: list[Progress], todo: int) -> None:
             while todo > 0 and len(batch) < cfg.parallel:
                 trial = study.ask()
                 trial.set_user_attr("owner", owner())
-                p = Progress(trial, _suggest(trial), score=cfg.score)
+                p = Progress(trial, suggest(trial, cfg.design), score=cfg.score)
                 loop.live[trial.number] = p
                 batch.append(p)
                 todo -= 1
@@ -100,9 +101,3 @@ def _run_batch(loop: _Loop, batch: list[Progress]) -> None:
                 p.record_rung(first)
                 if loop._stopped(p):
                     live.remove(p)
-
-
-def _suggest(trial: optuna.Trial) -> dict[str, float]:
-    from optimize.search import _suggest as suggest
-
-    return suggest(trial)

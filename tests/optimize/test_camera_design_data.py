@@ -69,3 +69,40 @@ def test_a_moved_camera_needs_the_setting() -> None:
     moved = CollectConfig(task="reach", morph='{"camera_pitch": 0.2}', camera_design=True)
     assert moved.dataset_key()["camera_design"] is True
     assert "camera_design" not in CollectConfig(task="reach").dataset_key()
+
+
+@pytest.mark.slow
+def test_search_both_and_report_across_camera_mounts(tmp_path) -> None:
+    """Collect across mounts → train → ``magic optimize --design both`` → report: every trial
+    varies links and mount, the human design and today's mount come first, the report shows the
+    best design's mount."""
+    import json
+
+    from optimize.evaluate import EvalConfig
+    from optimize.report import ReportConfig, write_report
+    from optimize.search import SearchConfig, open_study, search
+
+    data = tmp_path / "data"
+    _collect(data, camera_design=True)
+    run = tmp_path / "run"
+    train = PRISMConfig(out=run, steps=2, batch_size=8, device="cpu", num_workers=0, progress=False)
+    Trainer(train).fit(PrismDataset(data))
+    cfg = SearchConfig(
+        policy=run, design="both", budget=3, episodes=1, top_k=1, top_k_episodes=1,
+        sampler="random", eval=EvalConfig(image_size=16), out=tmp_path / "search",
+    )  # fmt: skip
+    summary = search(cfg)
+    trials = open_study(cfg).trials
+    assert all(set(t.params) == set(DESIGN_VARIABLES) for t in trials)
+    assert all(v == 0.0 for v in trials[0].params.values())
+    assert any(t.params["camera_pitch"] != 0.0 for t in trials[1:])
+    best = summary["best"]["morph"]  # the mount too, where it moved (the links' keys where not)
+    assert set(best) in (set(DESIGN_VARIABLES), set(DESIGN_VARIABLES[:7]))
+    page = write_report(
+        ReportConfig(search_dir=tmp_path / "search", out=tmp_path / "r", video_steps=2)
+    )
+    text = page.read_text()
+    assert "## Camera mount" in text and "° down" in text
+    assert json.loads((tmp_path / "r" / "report.json").read_text())
+    with pytest.raises(Exception, match="not one of"):
+        SearchConfig(objective="expert", design="lens")  # type: ignore[arg-type]
