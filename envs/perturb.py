@@ -136,12 +136,13 @@ def _env(task: str, image_size: int, collected: dict[str, Any]) -> tuple[Any, An
     from morphgym.registration import ENV_IDS
 
     schedule, tol = collected.get("rotation_schedule", "fast"), collected.get("insert_tol")
-    if _WORKER.get("key") != (task, image_size, schedule, tol):
+    camera = bool(collected.get("camera_design", False))  # its designs move the camera too
+    if _WORKER.get("key") != (task, image_size, schedule, tol, camera):
         if "env" in _WORKER:
             _WORKER["env"].close()
-        env = gym.make(ENV_IDS[task], morph=None, image_size=image_size)
+        env = gym.make(ENV_IDS[task], morph=None, image_size=image_size, camera_design=camera)
         expert = make_expert(env, schedule, tol)
-        _WORKER.update(key=(task, image_size, schedule, tol), env=env, expert=expert)
+        _WORKER.update(key=(task, image_size, schedule, tol, camera), env=env, expert=expert)
     return _WORKER["env"], _WORKER["expert"]
 
 
@@ -150,7 +151,7 @@ def _reset_as_recorded(u: Any, group: h5py.Group, morph: Morphology) -> None:
     random-design collection did when that gives the recorded one, else with the design given."""
     seed = int(group.attrs["seed"])
     u.reset(seed=seed, options={"morph": "random"})
-    if not np.allclose(u.morph.to_array(), morph.to_array()):
+    if not np.allclose(u.morph.design_array(), morph.design_array()):
         u.reset(seed=seed, options={"morph": morph})
     if not np.allclose(u.data.qpos, group["qpos"][0], atol=1e-6):
         raise EnvConfigError(
@@ -212,7 +213,7 @@ def perturbed_episode(
         if not len(steps):
             raise EnvConfigError(f"episode seed {group.attrs['seed']}: no step in {PHASES[task]}")
     last = max(PHASES[task])
-    episode = Episode(task, int(group.attrs["seed"]), morph.to_array(), mjcf_sha1(morph, task))
+    episode = Episode(task, int(group.attrs["seed"]), u.design_vector, mjcf_sha1(morph, task))
     episode.source, episode.success = SOURCE, True
     for t in steps[rng.integers(0, len(steps), size=frames)]:
         u.data.qpos[:] = qpos[t]
@@ -272,7 +273,11 @@ def perturb_shard(cfg_key: dict[str, Any], source: str, out: str) -> dict[str, A
             )
     stats = {"source": Path(source).name, "episodes": len(episodes),
              "frames": sum(len(e) for e in episodes), "wall_s": time.perf_counter() - t0}  # fmt: skip
-    write_shard(Path(out), episodes, {**stats, "config": cfg_key}, attrs["env_id"], image_size)
+    names = attrs.get("design_variables")  # the source's morph columns, where it names them
+    extra = {} if names is None else {"design_variables": names}
+    write_shard(
+        Path(out), episodes, {**stats, "config": cfg_key, **extra}, attrs["env_id"], image_size
+    )
     return stats
 
 

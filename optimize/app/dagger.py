@@ -144,8 +144,13 @@ def _rollout_unit(
     torch.set_num_threads(1)
     key = (policy, task, image_size)
     if _WORKER.get("key") != key:
-        env = gym.make(morphgym.ENV_IDS[task], morph="random", image_size=image_size)
-        _WORKER.update(key=key, env=env, expert=morphgym.make_expert(env), pol=load_policy(policy))
+        pol = load_policy(policy)
+        # A policy trained across camera mounts rolls out in an env whose designs move it too.
+        camera = len(pol.stats.morph_mean) > len(morphgym.LINKS)
+        env = gym.make(
+            morphgym.ENV_IDS[task], morph="random", image_size=image_size, camera_design=camera
+        )
+        _WORKER.update(key=key, env=env, expert=morphgym.make_expert(env), pol=pol)
     env, expert, pol = _WORKER["env"], _WORKER["expert"], _WORKER["pol"]
     # a chunked head acts as in evaluation: the temporal ensemble of its chunks
     follower = ChunkFollower(pol, 1) if pol.action_chunk > 1 else None

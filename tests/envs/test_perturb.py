@@ -184,4 +184,4 @@ def test_perturbed_labels_come_from_the_folders_expert(tmp_path):
     expert = P._WORKER["expert"]  # the in-process worker's (workers=1)
     (insert,) = [w for w in expert.plan if w.name == "insert"]
     assert expert.insert_tol == insert.tol == RELEASE_EARLY
-    assert P._WORKER["key"] == ("place", SIZE, "fast", RELEASE_EARLY)
+    assert P._WORKER["key"] == ("place", SIZE, "fast", RELEASE_EARLY, False)  # no camera designs

@@ -42,6 +42,14 @@ def test_collect_train_and_act_across_camera_mounts(tmp_path) -> None:
     assert len(set(mounts)) == len(mounts)  # each attempt drew its own mount
     dataset = PrismDataset(data)
     assert dataset.morph_width == 10 and dataset.lowdim["morph"].shape[1] == 10
+    # magic perturb's expert-labelled frames near these demonstrations keep their mounts
+    from morphgym.perturb import PerturbConfig, perturb
+
+    perturbed = tmp_path / "perturbed"
+    perturb(PerturbConfig(data=data, out=perturbed, frames=2, joints=0.1))
+    assert read_shard_attrs(shard_paths(perturbed)[0])["design_variables"] == list(DESIGN_VARIABLES)
+    assert sorted(tuple(g.attrs["morph"][7:]) for g in episode_groups(perturbed)) == sorted(mounts)
+    assert PrismDataset([data, perturbed]).morph_width == 10
     run = tmp_path / "run"
     cfg = PRISMConfig(out=run, steps=2, batch_size=8, device="cpu", num_workers=0, progress=False)
     Trainer(cfg).fit(dataset)
@@ -49,6 +57,16 @@ def test_collect_train_and_act_across_camera_mounts(tmp_path) -> None:
     env = gym.make("MorphReach-v0", morph="random", image_size=16, camera_design=True)
     obs, _ = env.reset(seed=7)
     assert policy.act(obs).shape == (8,)
+    # a DAgger round rolls the policy out on designs that move the camera, as its data did
+    from optimize.app.dagger import DaggerConfig, dagger
+
+    dag = DaggerConfig(
+        policy=run, data=(data,), out=tmp_path / "dg", rounds=1, episodes=1, beta=0.0,
+        max_steps=3, steps=1, workers=1, unit_size=1,
+    )  # fmt: skip
+    dagger(dag)
+    [rolled] = [g["obs/morph"][:] for g in episode_groups(tmp_path / "dg" / "round-1" / "data")]
+    assert rolled.shape == (3, 10) and rolled[0, 7:].any()
     links_only = dict(obs, morph=obs["morph"][:7])
     with pytest.raises(ObservationError, match=r"morph has shape \(7,\); expected \(10,\)"):
         policy.act(links_only)
