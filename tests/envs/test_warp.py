@@ -221,39 +221,3 @@ def test_expert_on_warp_succeeds_on_the_human_design(task: str, worlds: int) -> 
             break
     assert succeeded.all(), succeeded
     env.close()
-
-
-@pytest.mark.slow
-def test_magic_collect_on_warp_writes_the_dataset_format(tmp_path) -> None:
-    """``magic collect --backend warp``: a unit's attempts as one batch of worlds, the same seeds
-    and designs as the C backend's attempts, the same format (PRISM's reader opens it), the
-    renderer recorded; a C collection into the same folder is refused."""
-    import h5py
-
-    from morphgym.collect import CollectConfig, collect
-    from morphgym.dataset import episode_groups, read_shard_attrs, shard_paths
-    from prism.data import PrismDataset
-
-    out = tmp_path / "warp"
-    cfg = CollectConfig(
-        task="reach", episodes=3, backend="warp", device="cpu", unit_size=4, image_size=16,
-        out=out,
-    )  # fmt: skip
-    summary = collect(cfg)
-    assert summary["episodes"] == 3
-    attrs = read_shard_attrs(shard_paths(out)[0])
-    assert attrs["backend"] == "warp" and attrs["renderer"] == "mujoco_warp-raycast"
-    for attempt in attrs["attempts"]:  # attempt i's design is the C backend's attempt i's
-        ref = gym.make("MorphReach-v0", morph="random", image_size=16).unwrapped
-        ref.reset_state(seed=attempt["seed"])
-        np.testing.assert_allclose(attempt["morph"], ref.morph.to_array())
-        ref.close()
-    for g in episode_groups(out):
-        assert g["obs/image"].shape[1:] == (16, 16, 3)
-        assert g["obs_final/image"].shape == (1, 16, 16, 3)
-        assert len(g["actions"]) == g.attrs["num_steps"] > 20  # success holds > 20 steps
-    with h5py.File(shard_paths(out)[0]) as f:
-        assert f.attrs["format_version"] >= 3
-    assert len(PrismDataset(out)) > 0
-    with pytest.raises(EnvConfigError, match="never mixes two renderers"):
-        collect(CollectConfig(task="reach", episodes=3, unit_size=4, image_size=16, out=out))

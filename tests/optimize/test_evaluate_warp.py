@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import dataclasses
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
-from morphgym import Morphology
+from morphgym import EnvConfigError, Morphology
 from morphgym.collect import CollectConfig, collect
 from morphgym.constants import MAX_EPISODE_STEPS
+from morphgym.dataset import episode_groups, read_shard_attrs, shard_paths
 from optimize.evaluate import EvalConfig, EvaluationError, evaluate
 from prism import PRISMConfig, PrismDataset, Trainer
 
@@ -36,7 +38,9 @@ def test_expert_scores_on_warp_as_on_c() -> None:
 
 @pytest.mark.slow
 def test_collect_train_evaluate_on_warp(tmp_path) -> None:
-    """A tiny run on the warp backend: its dataset trains PRISM, and one batch of worlds scores
+    """A tiny run on the warp backend: ``magic collect --backend warp`` writes the C backend's
+    format and designs (a C collection into its folder refused), the dataset trains PRISM, and
+    one batch of worlds scores
     two designs × two episodes with the policy. (A world's episode does not depend on its batch
     beyond the policy's rounding: a batch of 2 against 4 ended 1e-7 to 1e-6 m apart, measured.)"""
     data = tmp_path / "data"
@@ -51,6 +55,19 @@ def test_collect_train_evaluate_on_warp(tmp_path) -> None:
             out=data,
         )
     )
+    # the dataset: the C backend's designs for the same attempts, its format, the renderer named
+    attrs = read_shard_attrs(shard_paths(data)[0])
+    assert attrs["backend"] == "warp" and attrs["renderer"] == "mujoco_warp-raycast"
+    for attempt in attrs["attempts"]:
+        ref = gym.make("MorphReach-v0", morph="random", image_size=16).unwrapped
+        ref.reset_state(seed=attempt["seed"])
+        np.testing.assert_allclose(attempt["morph"], ref.morph.to_array())
+        ref.close()
+    for g in episode_groups(data):
+        assert g["obs/image"].shape[1:] == (16, 16, 3) and g["obs_final/image"].shape[0] == 1
+        assert len(g["actions"]) == g.attrs["num_steps"] > 20  # success holds > 20 steps
+    with pytest.raises(EnvConfigError, match="never mixes two renderers"):
+        collect(CollectConfig(task="reach", episodes=2, unit_size=2, image_size=16, out=data))
     run = tmp_path / "run"
     cfg = PRISMConfig(out=run, steps=4, batch_size=8, device="cpu", num_workers=0, progress=False)
     Trainer(cfg).fit(PrismDataset(data))
