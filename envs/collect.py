@@ -210,6 +210,29 @@ def _env_and_expert(
     return _ENVS[key]
 
 
+def unit_stats(
+    unit: int, outcomes: list[tuple[Episode, str | None, bool]], t0: float
+) -> tuple[list[Episode], dict[str, Any]]:
+    """A unit's kept episodes and statistics from its attempts' ``(episode, the expert's failure
+    or None, whether the simulation went unstable)``, in attempt order (both backends)."""
+    kept, attempts = [], []
+    for episode, failure, unstable in outcomes:
+        reason = None if episode.success else (failure or "timeout")
+        if unstable:
+            reason = "sim_unstable"
+        attempts.append({"seed": episode.seed, "morph": episode.morph.tolist(), "failure": reason})
+        if episode.success:
+            kept.append(episode)
+    stats = {
+        "unit": unit,
+        "attempts": attempts,
+        "successes": len(kept),
+        "steps": sum(len(e) for e, _, _ in outcomes),
+        "wall_s": time.perf_counter() - t0,
+    }
+    return kept, stats
+
+
 def design_variables(camera_design: bool) -> list[str]:
     """The names of a dataset's ``morph`` columns (root attribute ``design_variables``; a shard
     without it holds the seven links)."""
@@ -264,24 +287,13 @@ def run_unit(cfg_key: dict[str, Any], unit: int, out: str) -> dict[str, Any]:
         cfg_key.get("camera_design", False),
     )
     first = cfg_key["seed"] + unit * cfg_key["unit_size"]
-    kept, attempts, steps, t0 = [], [], 0, time.perf_counter()
+    t0 = time.perf_counter()
     noise = {k: cfg_key[k] for k in NOISE_FIELDS if cfg_key.get(k)}
+    outcomes = []
     for seed in range(first, first + cfg_key["unit_size"]):
         episode, info = run_episode(env, expert, seed, noise or None)
-        steps += len(episode)
-        reason = None if episode.success else (expert.result.failure or "timeout")
-        if info.get("sim_unstable"):
-            reason = "sim_unstable"
-        attempts.append({"seed": seed, "morph": episode.morph.tolist(), "failure": reason})
-        if episode.success:
-            kept.append(episode)
-    stats = {
-        "unit": unit,
-        "attempts": attempts,
-        "successes": len(kept),
-        "steps": steps,
-        "wall_s": time.perf_counter() - t0,
-    }
+        outcomes.append((episode, expert.result.failure, bool(info.get("sim_unstable"))))
+    kept, stats = unit_stats(unit, outcomes, t0)
     write_shard(
         Path(out) / shard_name(unit),
         kept,

@@ -15,7 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from morphgym.collect import NOISE_FIELDS, design_variables, noisy_action, parse_morph
+from morphgym.collect import (
+    NOISE_FIELDS,
+    design_variables,
+    noisy_action,
+    parse_morph,
+    unit_stats,
+)
 from morphgym.dataset import Episode, shard_name, write_shard
 from morphgym.experts import make_expert
 from morphgym.mjcf import mjcf_sha1
@@ -80,21 +86,8 @@ def run_unit_warp(
             episodes[w].success = bool(terminated[w])
             unstable[w] = bool(info["sim_unstable"][w])
             active[w] = False
-    kept, attempts = [], []
-    for w, ep in enumerate(episodes):
-        reason = None if ep.success else (experts[w].result.failure or "timeout")
-        if unstable[w]:
-            reason = "sim_unstable"
-        attempts.append({"seed": ep.seed, "morph": ep.morph.tolist(), "failure": reason})
-        if ep.success:
-            kept.append(ep)
-    stats = {
-        "unit": unit,
-        "attempts": attempts,
-        "successes": len(kept),
-        "steps": sum(len(ep) for ep in episodes),
-        "wall_s": time.perf_counter() - t0,
-    }
+    outcomes = [(ep, experts[w].result.failure, bool(unstable[w])) for w, ep in enumerate(episodes)]
+    kept, stats = unit_stats(unit, outcomes, t0)
     attrs = {**stats, "config": cfg_key, "backend": "warp", "renderer": RENDERER}
     attrs["design_variables"] = design_variables(False)  # the warp batch holds link designs
     write_shard(Path(out) / shard_name(unit), kept, attrs, ENV_IDS[task], cfg_key["image_size"])

@@ -4,12 +4,12 @@ The C backend's :class:`~morphgym.controller.IKController` solves mink's QP per 
 task (position cost 1, orientation cost 0.5, Levenberg-Marquardt damping 1e-2), a posture task
 (the roll joints towards 0, elbow flex towards 1 rad, wrist pitch towards 0), damping 1e-3, under
 joint limits, joint speed limits and collision avoidance against the table, the cabinets and the
-robot's body. :class:`BatchedIK` solves the same objective with the same costs as a box-constrained
-least-squares problem per world (the joint and speed limits are boxes on Δq), by a primal-dual
-active-set iteration vectorised over worlds. What differs from mink: **no collision-avoidance
-constraint** (the arm may touch an obstacle that mink keeps 4 mm away; the physics still stops it),
-and the orientation error is taken in the world frame (mink's in the ee frame: the same norm, so
-the same solution for this isotropic cost). ``docs/warp.md`` has the measured difference.
+robot's body. :class:`BatchedIK` solves the same QP for every world at once, term by term as mink
+states it (the frame task's se(3) body-twist error and its ``jlog`` Jacobian, the posture task,
+the damping), with the joint and speed limits as boxes on Δq, solved exactly by a primal active-set
+method vectorised over worlds: its joint targets equal mink's to ~1e-7 rad. What it lacks is
+mink's **collision-avoidance constraint** (the arm may touch an obstacle that mink keeps 4 mm away;
+the physics still stops it). ``docs/warp.md`` has the measurements.
 
 The anchor is as in the C controller: the pose of the commanded arm configuration (``q_cmd``, the
 servos' targets), and the action's displacement and rotation are the task error itself.
@@ -223,8 +223,7 @@ class BatchedIK:
             drot: (N, 4) unit quaternions wxyz, the world-frame ee rotation.
 
         Returns:
-            ``(q_next, q_solution)``: (N, 7) the new command (within MAX_LEAD of ``measured`` and
-            the limits) and the IK's own solution before the lead bound.
+            (N, 7) the new command, within MAX_LEAD of ``measured`` and the joint limits.
         """
         jp = np.cross(axes, (ee_pos[:, None, :] - anchors))  # (N, 7, 3): column j is axis × r
         site_jac = np.concatenate([jp, axes], axis=2).transpose(0, 2, 1)  # (N, 6, 7), world-aligned
@@ -246,4 +245,4 @@ class BatchedIK:
         hi = np.maximum(hi, lo)
         solution = q_cmd + box_qp(h, g, lo, hi)
         q = np.clip(solution, measured - MAX_LEAD, measured + MAX_LEAD)
-        return np.clip(q, self.lower, self.upper), solution
+        return np.clip(q, self.lower, self.upper)

@@ -34,7 +34,7 @@ from morphgym.errors import ActionError, EnvConfigError
 from morphgym.mjcf import _check_task
 from morphgym.morphology import MorphLike, Morphology
 from morphgym.warp._import import mjw, wp
-from morphgym.warp.control import BatchedIK, quat_to_rotvec
+from morphgym.warp.control import BatchedIK
 from morphgym.warp.model import DesignBatch
 
 _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
@@ -211,10 +211,12 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
             controller.q_cmd = self.q_cmd[w].copy()
             controller.configuration.update(controller._ik_qpos(host.data.qpos, controller.q_cmd))
 
-    def _command_kinematics(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _command_kinematics(
+        self, qpos: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """ee position, ee quaternion (wxyz), joint anchors and axes of every world's commanded
-        arm."""
-        qpos = _host(self.data.qpos)
+        arm; ``qpos``: a host copy of the device's qpos where the caller holds one."""
+        qpos = (_host(self.data.qpos) if qpos is None else qpos).copy()
         qpos[:, self._arm_qpos] = self.q_cmd
         with wp.ScopedDevice(self.device):
             self._cmd.qpos.assign(qpos)
@@ -271,7 +273,8 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
         restart = np.flatnonzero(self._done) if self.autoreset else np.zeros(0, dtype=np.int64)
         if len(restart):  # autoreset (next step): these worlds restart and ignore their action
             self._reset_worlds(restart, [None] * len(restart))
-        ee, ee_quat, anchors, axes = self._command_kinematics()
+        qpos = _host(self.data.qpos)  # one device read for the anchor and the lead bound
+        ee, ee_quat, anchors, axes = self._command_kinematics(qpos)
         quat = a[:, 3:7]
         norm = np.linalg.norm(quat, axis=1, keepdims=True)
         quat = np.where(norm < 1e-8, _IDENTITY, quat / np.maximum(norm, 1e-8))
@@ -280,10 +283,8 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
             turn = shorten_batch(turn, self.hosts[0].target_turn)
             quat = np.where(norm < 1e-8, _IDENTITY, turn)
         quat = shorten_batch(quat, C.MAX_ROTATION_STEP)
-        measured = _host(self.data.qpos)[:, self._arm_qpos].astype(np.float64)
-        self.q_cmd, _ = self.ik.step(
-            self.q_cmd, measured, ee, ee_quat, anchors, axes, a[:, :3], quat
-        )
+        measured = qpos[:, self._arm_qpos].astype(np.float64)
+        self.q_cmd = self.ik.step(self.q_cmd, measured, ee, ee_quat, anchors, axes, a[:, :3], quat)
         ctrl = _host(self.data.ctrl)
         ctrl[:, self._arm_act] = self.q_cmd
         ctrl[:, self._finger_act] = a[:, 7:8] * C.FINGER_MAX_OPENING
@@ -376,4 +377,4 @@ def _world_seeds(seed: int | Sequence[int] | None, n: int) -> list[int | None]:
     return seeds
 
 
-__all__ = ["RENDERER", "BatchedMorphEnv", "quat_to_rotvec"]
+__all__ = ["RENDERER", "BatchedMorphEnv"]

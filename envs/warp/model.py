@@ -127,7 +127,6 @@ class DesignBatch:
     Attributes:
         model: the device model; per-world fields have a leading ``nworld`` dimension.
         designs: each world's :class:`~morphgym.Morphology` (the human design at first).
-        host_models: each world's compiled C model (:func:`build_warp_model`).
     """
 
     def __init__(self, task: str, nworld: int, device: str | None = None) -> None:
@@ -149,7 +148,6 @@ class DesignBatch:
             for f in self.fields
         }
         self.designs: list[Morphology] = [human] * self.nworld
-        self.host_models: list[mujoco.MjModel] = [self.template] * self.nworld
         self._checked: set[Morphology] = {human}
 
     def _check(self, morph: Morphology, model: mujoco.MjModel) -> None:
@@ -179,7 +177,6 @@ class DesignBatch:
             for f in self.fields:
                 self._rows[f][w] = np.asarray(getattr(model, f)).reshape(self._rows[f].shape[1:])
             self.designs[w] = morph
-            self.host_models[w] = model
             changed = True
         if changed:
             for f in self.fields:

@@ -178,7 +178,7 @@ def test_batched_ik_equals_minks_qp(batch: BatchedMorphEnv) -> None:
         axis /= np.linalg.norm(axis, axis=1, keepdims=True)
         half = rng.uniform(0.0, 0.15, (N, 1))
         drot = np.concatenate([np.cos(half), np.sin(half) * axis], axis=1)
-        ours, _ = batch.ik.step(batch.q_cmd, measured, ee, quat, anchors, axes, dpos, drot)
+        ours = batch.ik.step(batch.q_cmd, measured, ee, quat, anchors, axes, dpos, drot)
         for w, host in enumerate(batch.hosts):
             controller = host.controller
             controller.q_cmd = batch.q_cmd[w].copy()
