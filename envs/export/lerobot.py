@@ -38,7 +38,7 @@ from tqdm import tqdm
 from morphgym import constants as C
 from morphgym.dataset import episode_groups, read_observations
 from morphgym.errors import ExportError
-from morphgym.export.folders import source_shards, staged
+from morphgym.export.folders import check_design, design_names, source_shards, staged
 from morphgym.export.lerobot_files import (
     CHUNKS_SIZE,
     DATA_FILE_MB,
@@ -69,8 +69,12 @@ ACTION_NAMES = ("dx", "dy", "dz", "qw", "qx", "qy", "qz", "finger")
 _INDEX_COLUMNS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
 
 
-def features(image_size: int, video: bool) -> dict[str, dict[str, Any]]:
-    """The dataset's features (``meta/info.json``), in the order of the data's columns."""
+def features(
+    image_size: int, video: bool, design: tuple[str, ...] = C.LINKS
+) -> dict[str, dict[str, Any]]:
+    """The dataset's features (``meta/info.json``), in the order of the data's columns;
+    ``observation.morphology`` holds the design variables ``design`` (the shards'
+    ``design_variables``: the seven links, or the links and the camera mount)."""
 
     def vector(names: tuple[str, ...]) -> dict[str, Any]:
         return {"dtype": "float32", "shape": [len(names)], "names": list(names)}
@@ -86,7 +90,7 @@ def features(image_size: int, video: bool) -> dict[str, dict[str, Any]]:
         },
         "observation.state": vector(STATE_NAMES),  # what the onboard policy reads besides pixels
         "observation.environment_state": vector(ENVIRONMENT_NAMES),  # privileged
-        "observation.morphology": vector(C.LINKS),
+        "observation.morphology": vector(design),
         "action": vector(ACTION_NAMES),
         "next.success": scalar("bool"),
         "next.done": scalar("bool"),
@@ -139,10 +143,13 @@ def export_lerobot(data: Path, out: Path, video: str = "none", overwrite: bool =
         overwrite: replace an earlier export at ``out``.
 
     Raises:
-        ExportError: no readable shard or no episode in ``data``, ``out`` in the way, a codec
-            this PyAV lacks, or an odd image size with video (yuv420p halves both sides).
+        ExportError: no readable shard or no episode in ``data``, shards of several design
+            widths, ``out`` in the way, a codec this PyAV lacks, or an odd image size with video
+            (yuv420p halves both sides).
     """
-    image_size = int(source_shards(data)[0]["image_size"])
+    shards = source_shards(data)
+    image_size = int(shards[0]["image_size"])
+    design = design_names(shards[0])  # one for all shards (source_shards checks)
     if video != "none" and image_size % 2:
         raise ExportError(f"--video {video} needs an even image size, the data's is {image_size}")
     names = []
@@ -152,13 +159,14 @@ def export_lerobot(data: Path, out: Path, video: str = "none", overwrite: bool =
                 f"{group.file.filename}:{group.name} is {PERTURBED}: unrelated states, no "
                 "trajectory; export the folder of the demonstrations instead"
             )
+        check_design(group, design)
         names.append(str(group.attrs["task"]))
     if not names:
         raise ExportError(f"{data} holds no episode")
     # the tasks present, in the task table's order
     instructions = {s.name: s.instruction for s in TASK_TABLE if s.name in names}
     task_index = {name: i for i, name in enumerate(instructions)}
-    feats = features(image_size, video != "none")
+    feats = features(image_size, video != "none", design)
     with staged(out, is_lerobot, overwrite) as root:
         frames_file = DataFiles(root, feats)
         videos = VideoFiles(root, video) if video != "none" else None

@@ -16,7 +16,11 @@ The mapping follows the env's contract: ``observations`` are the env's observati
 that succeeded; ``terminations[-1]`` = success, ``truncations[-1]`` = not success. Images are
 stored raw (``jpeg_encoding=False``: lossless). The env spec is the registered env's with the
 data's image size and design, so ``recover_environment()`` makes the env the episodes came from and
-``reset(seed=episode.seed)`` starts where the episode started (a ``magic collect`` folder).
+``reset(seed=episode.seed)`` starts where the episode started (a ``magic collect`` folder). Where
+the camera mount is part of the design (``magic collect --camera-design``: the shards'
+``design_variables`` name ten entries), the spec adds ``camera_design=True``, the ``morph``
+observation holds the ten, and each episode's metadata names them (``design_variables``) beside
+its design (``morph``), as its shard does; a dataset of link designs gains no metadata.
 
 The dataset is built under a hidden staging folder beside its place in ``MINARI_DATASETS_PATH``
 and moved there when complete.
@@ -38,9 +42,10 @@ import h5py
 import numpy as np
 from tqdm import tqdm
 
+from morphgym.constants import LINKS
 from morphgym.dataset import episode_groups, read_observations
 from morphgym.errors import ExportError
-from morphgym.export.folders import source_shards, staged
+from morphgym.export.folders import check_design, design_names, source_shards, staged
 from morphgym.morphology import Morphology
 
 #: The dataset format that holds each episode's final observation.
@@ -71,10 +76,11 @@ def episode_buffer(group: h5py.Group, episode: int) -> Any:
     )
 
 
-def _design(data: Path, designs: set[tuple[float, ...]]) -> str | list[float]:
+def _design(data: Path, designs: set[tuple[float, ...]], camera: bool) -> str | list[float]:
     """The env's ``morph`` argument that made the episodes: collect.json's ``--morph`` where
     ``magic collect`` wrote the folder (``random`` draws each episode's design from its seed),
-    else the one design all episodes share, else ``random``."""
+    else the one design all episodes share, else ``random``; with the camera mount where
+    ``camera`` (the env's ``camera_design``)."""
     collected = data / "collect.json"
     spec = json.loads(collected.read_text()).get("morph") if collected.is_file() else None
     if spec == "random" or (spec is None and len(designs) != 1):
@@ -82,7 +88,7 @@ def _design(data: Path, designs: set[tuple[float, ...]]) -> str | list[float]:
     if spec is None:
         return list(designs.pop())
     morph = Morphology.human() if spec == "human" else Morphology.from_any(json.loads(spec))
-    return [float(x) for x in morph.to_array()]
+    return [float(x) for x in (morph.design_array() if camera else morph.to_array())]
 
 
 @contextlib.contextmanager
@@ -117,7 +123,8 @@ def export_minari(
 
     Raises:
         ExportError: no readable shard of format 3 in ``data``, an episode without a final
-            observation, shards of several envs, a malformed id, or a dataset of that id.
+            observation, shards of several envs or design widths, a malformed id, or a dataset
+            of that id.
     """
     import minari
     from minari.dataset.minari_dataset import parse_dataset_id
@@ -135,11 +142,21 @@ def export_minari(
             f"--name {name!r} is no Minari dataset id: (namespace/)name-v<version>, "
             "e.g. morphgym/reach-v0"
         ) from None
-    designs = {tuple(np.asarray(g.attrs["morph"]).tolist()) for g in episode_groups(data)}
+    names = design_names(shards[0])  # one for all shards (source_shards checks)
+    designs = []  # each episode's, in order
+    for group in episode_groups(data):
+        check_design(group, names)
+        designs.append(tuple(np.asarray(group.attrs["morph"]).tolist()))
     if not designs:
         raise ExportError(f"{data} holds no episode")
+    camera = len(names) > len(LINKS)
     spec = gym.spec(env_ids[0])  # registered by importing morphgym
-    kwargs = {"image_size": int(shards[0]["image_size"]), "morph": _design(data, designs)}
+    kwargs: dict[str, Any] = {
+        "image_size": int(shards[0]["image_size"]),
+        "morph": _design(data, set(designs), camera),
+    }
+    if camera:  # only then: a dataset of link designs keeps the spec it had
+        kwargs["camera_design"] = True
     spec = dataclasses.replace(spec, kwargs={**spec.kwargs, **kwargs})
     if namespace is not None and namespace not in list_local_namespaces():
         create_namespace(namespace)
@@ -158,6 +175,10 @@ def export_minari(
                     )  # fmt: skip
                 else:
                     dataset.update_dataset_from_buffer(buffer)
+            if camera and dataset is not None:
+                dataset.storage.update_episode_metadata(
+                    [{"design_variables": list(names), "morph": list(d)} for d in designs]
+                )
         os.replace(tmp / name / "data", tmp / "data")  # tmp becomes the dataset's own folder
         shutil.rmtree(tmp / Path(name).parts[0])
     return out

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from morphgym.collect import CollectConfig, collect
+from morphgym.constants import LINKS
 from morphgym.dataset import episode_groups, read_observations, shard_paths
 from morphgym.env import MorphEnv
 from morphgym.errors import ExportError
@@ -127,6 +128,12 @@ def test_lerobot_metadata_reads_back(lerobot, episodes):
         "joints.shoulder_pan",
         "joints.shoulder_lift",
     ]
+    # link designs (no camera mount): the seven links, as before the camera joined the design
+    assert info["features"]["observation.morphology"] == {
+        "dtype": "float32",
+        "shape": [7],
+        "names": list(LINKS),
+    }
     stats = json.loads((lerobot / "meta" / "stats.json").read_text())
     assert set(stats) == set(info["features"])
     keys = {"min", "max", "mean", "std", "count", "q01", "q10", "q50", "q90", "q99"}
@@ -225,7 +232,8 @@ def test_an_interrupted_export_leaves_no_finished_folder(source, tmp_path):
 @pytest.mark.parametrize("data_format", ["hdf5", "arrow"])
 def test_minari_round_trip(source, episodes, data_format, tmp_path, monkeypatch):
     """Minari's loader returns the same actions, images and T + 1 observations per episode, and
-    the seeds; recover_environment() makes a MorphEnv that resets to an episode's first image."""
+    the seeds (no other episode metadata for link designs); recover_environment() makes a
+    MorphEnv that resets to an episode's first image."""
     import minari
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
@@ -236,6 +244,7 @@ def test_minari_round_trip(source, episodes, data_format, tmp_path, monkeypatch)
     metadata = list(dataset.storage.get_episode_metadata([0, 1]))
     for ep, got, meta in zip(episodes, dataset.iterate_episodes(), metadata):
         assert len(got.actions) == ep["steps"] and meta["seed"] == ep["seed"]
+        assert set(meta) == {"id", "seed", "total_steps"}
         np.testing.assert_array_equal(got.actions, ep["actions"])
         np.testing.assert_array_equal(got.observations["image"], ep["all_obs"]["image"])
         np.testing.assert_array_equal(
@@ -245,6 +254,7 @@ def test_minari_round_trip(source, episodes, data_format, tmp_path, monkeypatch)
     env = dataset.recover_environment()
     try:
         assert isinstance(env.unwrapped, MorphEnv) and env.unwrapped.image_size == SIZE
+        assert not env.unwrapped.camera_design and "camera_design" not in env.spec.kwargs
         obs, _ = env.reset(seed=episodes[1]["seed"])
         np.testing.assert_array_equal(obs["image"], episodes[1]["obs"]["image"][0])
     finally:
