@@ -14,6 +14,7 @@ import numpy as np
 
 from morphgym.constants import CAMERA_OFFSET, CAMERA_PARAMS, CAMERA_PITCH, CAMERA_RANGES, LINKS
 from morphgym.morphology import RANGES
+from optimize.errors import SearchError
 
 if TYPE_CHECKING:
     import optuna
@@ -73,3 +74,24 @@ def camera_table(top: list[Any], design: str = "links") -> list[str]:
         for d in top
     )
     return [*lines, "", f"On the head (human: 0.070 m forward, +0.000 m up, 50.0° down): {poses}."]
+
+
+def check_policy_design(policy: Any, design: str) -> None:
+    """Refuses a search over the camera mount (``design`` camera or both) with a ``policy`` (a
+    PRISM run folder or checkpoint) trained on today's mount alone: its morph observation holds
+    the seven links, so every trial would fail on the env's ten. Checked before the study opens.
+
+    Raises:
+        SearchError: the policy's morph observation is seven wide and ``design`` moves the camera.
+    """
+    if design == "links" or policy is None:
+        return
+    from prism import load_policy
+
+    width = len(load_policy(policy).stats.morph_mean)
+    if width <= len(LINKS):
+        raise SearchError(
+            f"--design {design} moves the camera, but the policy {str(policy)!r} was trained on "
+            f"today's mount alone (a {width}-wide morph observation, links only); search "
+            "--design links with it, or train on data collected with --camera-design"
+        )

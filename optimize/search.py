@@ -30,7 +30,7 @@ from tqdm import tqdm
 
 from morphgym import TASKS, Morphology
 from morphgym.workers import WorkerPool
-from optimize.design_space import DESIGNS, Design, baseline, suggest
+from optimize.design_space import DESIGNS, Design, baseline, check_policy_design, suggest
 from optimize.errors import SearchError
 from optimize.evaluate import HELD_OUT_SEED, SCORES, EvalConfig, EvalResult, Score, evaluate
 from optimize.pruning import (
@@ -338,6 +338,7 @@ def run_study(
         raise SearchError("an objective replaces the episodes: it takes no evaluator nor pruner")
     if cfg.policy is not None:
         _check_policy(cfg.policy)
+        check_policy_design(cfg.policy, cfg.design)
     study = open_study(cfg)
     _check_same_values(cfg, study)
     study.set_user_attr("config", cfg.to_stored())  # how the report re-evaluates and replays

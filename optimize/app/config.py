@@ -136,6 +136,12 @@ class RunConfig:
                     )
         if self.search.eval.image_size != _PLACEHOLDERS["search"].eval.image_size:
             raise RunError("search.eval.image_size is the run's (--collect.image-size)")
+        if self.search.design != "links" and not self.collect.camera_design:
+            raise RunError(
+                f"search.design={self.search.design} moves the camera, but the run's policy "
+                "learns on today's mount alone: add --collect.camera-design, or search "
+                "--search.design links"
+            )
 
     # ------------------------------------------------------------ each stage's config, resolved
     def data_folder(self, task: str) -> Path:

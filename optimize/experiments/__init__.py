@@ -27,6 +27,7 @@ from optimize.experiments.onboard import (
 from optimize.experiments.pages import (
     design_bars,
     episodes_label,
+    fmt_camera,
     fmt_design,
     grouped_bars,
     history_figure,
@@ -89,6 +90,7 @@ __all__ = [
     "design_bars",
     "design_key",
     "episodes_label",
+    "fmt_camera",
     "fmt_design",
     "grouped_bars",
     "history_figure",

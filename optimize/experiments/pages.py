@@ -156,6 +156,19 @@ def fmt_design(design: Morphology) -> str:
     return ", ".join(parts) if parts else "human"
 
 
+def fmt_camera(design: Morphology) -> str:
+    """The camera mount's deltas from today's (forward and up in cm, pitch in degrees, positive
+    tilts down), the non-zero ones only (``today's`` when none)."""
+    units = {"camera_forward": (100, "cm"), "camera_height": (100, "cm"), "camera_pitch": (None, "°")}
+    parts = []
+    for name, (scale, unit) in units.items():
+        value = getattr(design, name)
+        if abs(value) > 5e-4:
+            shown = np.degrees(value) if scale is None else value * scale
+            parts.append(f"{name[7:]} {shown:+.1f} {unit}")
+    return ", ".join(parts) if parts else "today's"
+
+
 def lengths_cm(design: Morphology) -> list[float]:
     """Link lengths [cm] in ``LINKS`` order."""
     lengths = design.lengths()

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from morphgym import Morphology
+from morphgym.constants import CAMERA_PARAMS
 from optimize.app.config import RunConfig
 from optimize.evaluate import EvalConfig, EvalResult, evaluate
 from optimize.experiments.scale import Scale
@@ -74,11 +75,13 @@ def search_designs(
     budget: int,
     episodes: int,
     score: str = "success",
+    run: RunConfig | None = None,
     **settings: Any,
 ) -> dict[str, Any]:
-    """A search with ``policy`` (resumed if ``out`` holds one), run as the base run's search but for
-    ``task``, ``objective``, ``budget``, ``episodes``, ``score`` and any other search
-    ``settings`` (``top_k=3``, ``pruner="none"``); returns its ``best.json``."""
+    """A search with ``policy`` (resumed if ``out`` holds one), run as the search of ``run`` (by
+    default the base run, ``scale.base``) but for ``task``, ``objective``, ``budget``,
+    ``episodes``, ``score`` and any other search ``settings`` (``top_k=3``, ``pruner="none"``,
+    ``design="both"``); returns its ``best.json``."""
     from optimize.search import search
 
     best = out / "best.json"
@@ -95,7 +98,9 @@ def search_designs(
         "score": score,
         **settings,
     }
-    return search(scale.base.updated(search=changed).search_config(policy, out))
+    return search(
+        (scale.base if run is None else run).updated(search=changed).search_config(policy, out)
+    )
 
 
 def best_design(best: dict[str, Any]) -> Morphology:
@@ -104,11 +109,15 @@ def best_design(best: dict[str, Any]) -> Morphology:
 
 
 def design_key(design: Morphology) -> str:
-    """A folder name for a design: ``human``, or its deltas in mm (equal designs share runs)."""
+    """A folder name for a design: ``human``, or its link deltas in mm (equal designs share runs),
+    then, where the camera moved off today's mount, ``_cam`` and its deltas in mm and mrad."""
     deltas = design.to_dict()
-    if all(abs(v) < 5e-4 for v in deltas.values()):
-        return "human"
-    return "_".join(f"{k[:2]}{round(v * 1000):+d}" for k, v in deltas.items())
+    links = "_".join(f"{k[:2]}{round(v * 1000):+d}" for k, v in deltas.items())
+    key = "human" if all(abs(v) < 5e-4 for v in deltas.values()) else links
+    if design.default_camera:
+        return key
+    mount = "_".join(f"{k[7:9]}{round(getattr(design, k) * 1000):+d}" for k in CAMERA_PARAMS)
+    return f"{key}_cam_{mount}"
 
 
 def targeted_policies(scale: Scale, design: Morphology, episodes: int) -> list[Path]:
@@ -220,7 +229,7 @@ def occlusion(scale: Scale, design: Morphology, episodes: int = 8) -> dict[str, 
     else:
         sheet = inspect(
             InspectConfig(
-                morph=json.dumps(design.to_dict()),
+                morph=json.dumps(design.design_dict()),
                 out=out,
                 episodes=episodes,
                 image_size=scale.image_size,
