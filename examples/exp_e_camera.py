@@ -34,9 +34,9 @@ from optimize.app.config import RunConfig
 
 NAME = "e_camera"
 SPACES = ("links", "camera", "both")  # the mounts policy's searches (optimize.design_space)
-#: Training steps of E's policies where they differ from the scale's preset: 15 000 at ``small``
-#: (half the base run's 30 000), so that two arms × two seeds train in about an hour here.
-STEPS = {"small": 15_000}
+#: Training steps of E's policies where they differ from the scale's preset: 20 000 at ``small``
+#: (two thirds of the base run's 30 000), so that two arms × two seeds train in under an hour here.
+STEPS = {"small": 20_000}
 ARM_LABELS = {"mounts": "π_R across mounts", "fixed": "π_R on today's mount"}
 
 
