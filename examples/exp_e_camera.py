@@ -144,12 +144,12 @@ def figure(scale: X.Scale, rows: list[dict[str, Any]], designs: dict[str, Morpho
     X.grouped_bars(
         ax,
         [r["design"] for r in rows],
-        {label: [r[col] or 0.0 for r in rows] for label, col in series.items()},
+        {label: [_or_nan(r[col]) for r in rows] for label, col in series.items()},
         {
-            label: [r[col.replace("success", "95 % CI")] or (0.0, 0.0) for r in rows]
+            label: [_or_nan(r[col.replace("success", "95 % CI")], 2) for r in rows]
             for label, col in series.items()
         },
-    )
+    )  # no bar where the policy cannot drive the design
     ax.set_ylabel(f"reach success ({X.episodes_label(scale)})")
     ax.set_ylim(0, 1.05)
     ax.set_title(f"E. links, camera mount or both, scale {scale.name!r}")
@@ -159,6 +159,13 @@ def figure(scale: X.Scale, rows: list[dict[str, Any]], designs: dict[str, Morpho
         sub.set_title(f"{row['design']}\n{row['camera']}", fontsize=7)
         sub.axis("off")
     return X.save_figure(NAME, scale, fig)
+
+
+def _or_nan(value: Any, width: int = 1) -> Any:
+    """``value``, or NaN (``width`` of them) where it is None: no bar, no interval."""
+    if value is not None:
+        return value
+    return float("nan") if width == 1 else (float("nan"),) * width
 
 
 def main() -> None:
