@@ -15,6 +15,9 @@ links|camera|both``); the fixed policy can search the links alone (its morph obs
 mount). Every best design, and the human design, is then scored on fresh held-out episodes by each
 policy that can drive it (training seeds pooled, Wilson intervals), with the share of the reach goal
 its own body hides from its camera (``magic inspect``'s occlusion rate) and what that camera sees.
+The searches score the success rate (the paper's); the table adds the *timed* rate (experiment C's
+score: the success rate averaged over every step budget from 1 to 200), which still orders designs
+where success nears 1.
 
     python examples/exp_e_camera.py --scale small   # docs/results/e_camera.*
 """
@@ -199,6 +202,7 @@ def main() -> None:
             scores[(name, arm)] = score
             row[f"{arm} success"] = None if score is None else score["success"]
             row[f"{arm} 95 % CI"] = None if score is None else score["ci95"]
+            row[f"{arm} timed"] = None if score is None else score["timed"]
             row[f"{arm} per seed"] = None if score is None else score["per_seed"]
         row["goal occluded"] = X.occlusion(scale, design)["reach"]
         row["morph"] = design.design_dict()
@@ -207,7 +211,7 @@ def main() -> None:
     notes = findings(scale, scores, histories, walls.walls)
     columns = ["design", "links [cm]", "camera"]
     for arm in ARM_LABELS:
-        columns += [f"{arm} success", f"{arm} 95 % CI"]
+        columns += [f"{arm} success", f"{arm} 95 % CI", f"{arm} timed"]
     X.write_result(
         NAME,
         scale,
