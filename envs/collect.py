@@ -129,11 +129,6 @@ class CollectConfig:
             if not (np.isfinite(value) and value >= 0) or (name == "kick_prob" and value > 1):
                 bound = "in [0, 1]" if name == "kick_prob" else ">= 0"
                 raise EnvConfigError(f"{name} must be {bound}, got {value}")
-        if self.backend == "warp" and self.camera_design:
-            raise EnvConfigError(
-                "camera_design on backend 'warp': the warp backend batches link designs only "
-                "so far; collect camera designs with backend 'process' or 'ray'"
-            )
         if self.backend == "warp" and self.workers != 1:
             raise EnvConfigError(
                 f"workers={self.workers} with backend 'warp': a warp unit is one batch of "

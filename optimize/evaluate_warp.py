@@ -5,7 +5,8 @@
 the C backend (the same goal, object and doors; a paired comparison across designs and across
 backends), and the policy acts on all worlds' observations in one call a step. ``evaluate(...,
 backend="warp")`` is the one-design case. π_R should be trained on data of the same backend
-(its images come from the warp ray caster there, docs/warp.md).
+(its images come from the warp ray caster there, docs/warp.md). Designs that move the camera (since
+2026-12-21) run here too, each world from its own mount.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 
 from morphgym.constants import MAX_EPISODE_STEPS
 from morphgym.morphology import MorphLike, Morphology
+from optimize.design_space import needs_camera
 from optimize.evaluate import (
     EvalConfig,
     EvalResult,
@@ -60,11 +62,6 @@ def evaluate_designs(
     if not morphs:
         raise EvaluationError("evaluate_designs needs at least one design")
     designs = [Morphology.human() if m is None else Morphology.from_any(m) for m in morphs]
-    if not all(d.default_camera for d in designs):
-        raise EvaluationError(
-            "designs with a moved camera are not on the warp backend yet (it batches link "
-            "designs); evaluate them with backend 'process' or 'ray'"
-        )
     episodes = config.episodes_for(task)
     acting = None if policy is None else _acting(_policy_argument(policy, config), config)
     worlds = [(d, k) for d in range(len(designs)) for k in range(episodes)]
@@ -77,6 +74,8 @@ def evaluate_designs(
         device=device,
         rotation_action="delta" if acting is None else acting.rotation_action,
         autoreset=False,
+        # The morph observation holds the mount where a design moved it or the policy reads it.
+        camera_design=any(needs_camera(d, acting) for d in designs),
     )
     obs, _ = env.reset(seed=[config.seed + k for _, k in worlds])
     if acting is None:
@@ -118,7 +117,8 @@ def evaluate_designs(
         results.append(
             EvalResult(
                 task=task,
-                morph=tuple(design.to_array()),
+                # The seven links, or with a moved camera the links and the mount, as evaluate's.
+                morph=tuple(design.to_array() if design.default_camera else design.design_array()),
                 mode=config.mode,
                 seeds=tuple(config.seed + worlds[w][1] for w in rows),
                 successes=tuple(bool(success[w]) for w in rows),

@@ -31,12 +31,14 @@ from morphgym.warp.env import RENDERER, BatchedMorphEnv
 _ENVS: dict[tuple, BatchedMorphEnv] = {}
 
 
-def _env(task: str, morph: str, image_size: int, n: int, device: str | None) -> BatchedMorphEnv:
-    key = (task, morph, image_size, n, device)
+def _env(
+    task: str, morph: str, image_size: int, n: int, device: str | None, camera_design: bool
+) -> BatchedMorphEnv:
+    key = (task, morph, image_size, n, device, camera_design)
     if key not in _ENVS:
         _ENVS[key] = BatchedMorphEnv(
             task, n, morph=parse_morph(morph), image_size=image_size, device=device,
-            autoreset=False,
+            autoreset=False, camera_design=camera_design,
         )  # fmt: skip
     return _ENVS[key]
 
@@ -53,7 +55,8 @@ def run_unit_warp(
 ) -> dict[str, Any]:
     """Runs the attempts of work unit ``unit`` as one batch of worlds and writes its shard."""
     task, n = cfg_key["task"], cfg_key["unit_size"]
-    env = _env(task, cfg_key["morph"], cfg_key["image_size"], n, device)
+    camera_design = cfg_key.get("camera_design", False)
+    env = _env(task, cfg_key["morph"], cfg_key["image_size"], n, device, camera_design)
     first = cfg_key["seed"] + unit * n
     seeds = list(range(first, first + n))
     t0 = time.perf_counter()
@@ -65,7 +68,7 @@ def run_unit_warp(
     episodes = []
     for w, (host, expert) in enumerate(zip(env.hosts, experts, strict=True)):
         expert.reset()
-        ep = Episode(task, seeds[w], host.morph.to_array(), mjcf_sha1(host.morph, task))
+        ep = Episode(task, seeds[w], host.design_vector, mjcf_sha1(host.morph, task))
         ep.source = "expert+noise" if noise else "expert"
         ep.final = world_obs(obs, w)
         episodes.append(ep)
@@ -89,6 +92,6 @@ def run_unit_warp(
     outcomes = [(ep, experts[w].result.failure, bool(unstable[w])) for w, ep in enumerate(episodes)]
     kept, stats = unit_stats(unit, outcomes, t0)
     attrs = {**stats, "config": cfg_key, "backend": "warp", "renderer": RENDERER}
-    attrs["design_variables"] = design_variables(False)  # the warp batch holds link designs
+    attrs["design_variables"] = design_variables(camera_design)
     write_shard(Path(out) / shard_name(unit), kept, attrs, ENV_IDS[task], cfg_key["image_size"])
     return stats

@@ -15,7 +15,9 @@ What runs where (docs/warp.md):
 
 The API is Gymnasium's ``VectorEnv`` (autoreset on the next step, gymnasium's default): ``reset``
 returns the batched observation dict (``image`` (N, S, S, 3) uint8, ``goal``, ``task``, ``morph``,
-``privileged`` entries with a leading N), ``step`` takes (N, 8) actions.
+``privileged`` entries with a leading N), ``step`` takes (N, 8) actions. With ``camera_design`` the
+onboard camera's mount is part of every world's design, as ``MorphEnv``'s (each world renders from
+its own mount).
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from morphgym.collect import WARP_RENDERER as RENDERER  # the datasets' name of 
 from morphgym.env import ACTION_HIGH, ACTION_LOW, MorphEnv
 from morphgym.errors import ActionError, EnvConfigError
 from morphgym.mjcf import _check_task
-from morphgym.morphology import MorphLike, Morphology
+from morphgym.morphology import DESIGN_VARIABLES, MorphLike, Morphology
 from morphgym.warp._import import mjw, wp
 from morphgym.warp.control import BatchedIK
 from morphgym.warp.model import DesignBatch
@@ -92,6 +94,10 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
         morph: every world's design: ``None`` (the human design), ``"random"`` (a new design drawn
             at every reset of a world, from that world's seeded generator), one design for all, or
             a sequence of ``num_envs`` designs (each a design or ``"random"``).
+        camera_design: the onboard camera's mount is part of the design, as ``MorphEnv``'s:
+            ``"random"`` draws it too, ``morph`` is (N, 10) (the links, then ``camera_forward,
+            camera_height, camera_pitch``), and a design whose camera is not on today's mount
+            needs it (refused without, with ``MorphEnv``'s error).
         image_size: side of the square onboard image [px], as ``MorphEnv``.
         device: warp device (``"cuda:0"``, ``"cpu"``); ``None`` is warp's default.
         rotation_action: ``"delta"`` or ``"target"``, as ``MorphEnv``.
@@ -118,6 +124,7 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
         max_episode_steps: int = C.MAX_EPISODE_STEPS,
         autoreset: bool = True,
         device_images: bool = False,
+        camera_design: bool = False,
     ) -> None:
         self.task_name = _check_task(task)
         if (
@@ -129,9 +136,16 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
         self.num_envs = int(num_envs)
         per_world = _per_world_designs(morph, self.num_envs)
         self.hosts = [
-            MorphEnv(task, morph=m, image_size=image_size, rotation_action=rotation_action)
+            MorphEnv(
+                task,
+                morph=m,
+                image_size=image_size,
+                rotation_action=rotation_action,
+                camera_design=camera_design,
+            )
             for m in per_world
         ]
+        self.camera_design = camera_design
         host = self.hosts[0]
         self.image_size = host.image_size
         self.rotation_action = rotation_action
@@ -345,8 +359,9 @@ class BatchedMorphEnv(gym.vector.VectorEnv):
         }
 
     def morphs(self) -> np.ndarray:
-        """(N, 7) every world's current design (deltas [m])."""
-        return np.stack([h.morph.to_array() for h in self.hosts])
+        """Every world's current design as its ``morph`` observation holds it, float64: (N, 7) link
+        deltas [m], with ``camera_design`` (N, 10), the camera mount's three after them."""
+        return np.stack([h.design_vector for h in self.hosts])
 
     def close(self, **kwargs: Any) -> None:
         for host in self.hosts:
@@ -359,7 +374,9 @@ def _per_world_designs(
     if morph is None or isinstance(morph, (str, Morphology, dict)):
         return [morph] * n
     items = list(morph)
-    if len(items) == 7 and all(isinstance(v, (int, float, np.floating)) for v in items):
+    if len(items) in (len(C.LINKS), len(DESIGN_VARIABLES)) and all(
+        isinstance(v, (int, float, np.floating)) for v in items
+    ):
         return [Morphology.from_any(items)] * n
     if len(items) != n:
         raise EnvConfigError(f"{len(items)} designs given for {n} worlds; give one or {n}")

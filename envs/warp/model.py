@@ -3,9 +3,11 @@
 Every design of a task compiles to the same kinematic tree (the generator keeps it: the same bodies,
 joints, geoms and sites, only their sizes and placements change), so one ``mujoco_warp.Model`` holds
 them all. The fields that differ between designs (``body_pos``, ``geom_size``, inertias, the
-actuators' gains and ~15 more, :func:`design_fields`) get one row per world
+actuators' gains and ~15 more, and the onboard camera's mount: ``cam_pos``, ``cam_quat``,
+``cam_pos0``, ``cam_poscom0``, ``cam_mat0``; :func:`design_fields`) get one row per world
 (``put_model(..., batch_sizes=...)``); every other field is shared. A world changes design by
-rewriting its rows, with no recompilation.
+rewriting its rows, with no recompilation. The camera's intrinsics (``cam_fovy``, the ray caster's
+precomputed rays) are not part of a design and stay shared.
 
 The warp renderer casts rays at geoms and does not draw sites, so the warp models carry the reach
 goal's marker (a sphere and an axis bar, sites in the C scene) as visual-only geoms as well
@@ -21,6 +23,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
+from morphgym.constants import CAMERA_PARAMS, CAMERA_RANGES
 from morphgym.errors import EnvConfigError
 from morphgym.mjcf import _check_task, _spec
 from morphgym.morphology import Morphology
@@ -94,14 +97,17 @@ def differing_fields(reference: mujoco.MjModel, other: mujoco.MjModel) -> set[st
 def design_fields(task: str) -> tuple[str, ...]:
     """The model fields that designs of ``task`` differ in, each batched per world.
 
-    Found by comparing the human design with the smallest, the largest and four seeded random
-    designs; :meth:`DesignBatch.set_designs` checks every new design against it, so a design that
-    changed a field outside it (a generator change) is refused, not silently mis-simulated.
+    Found by comparing the human design with the smallest, the largest, the human links with the
+    camera mount at either end of its ranges, and four seeded random designs of links and mount
+    (since 2026-12-21: the mount is part of the design); :meth:`DesignBatch.set_designs` checks
+    every new design against it, so a design that changed a field outside it (a generator change)
+    is refused, not silently mis-simulated.
     """
     reference = build_warp_model(Morphology.human(), task)
     rng = np.random.default_rng(0)
-    probes = [Morphology.minimum(), Morphology.maximum()] + [
-        Morphology.sample(rng) for _ in range(4)
+    mounts = [Morphology(**{k: CAMERA_RANGES[k][end] for k in CAMERA_PARAMS}) for end in (0, 1)]
+    probes = [Morphology.minimum(), Morphology.maximum(), *mounts] + [
+        Morphology.sample(rng, camera=True) for _ in range(4)
     ]
     names: set[str] = set()
     for m in probes:
@@ -157,7 +163,7 @@ class DesignBatch:
         extra -= UNUSED_BY_SCENE | _HOST_ONLY
         if extra:
             raise EnvConfigError(
-                f"design {morph.to_dict()} differs from the human design in model fields "
+                f"design {morph.design_dict()} differs from the human design in model fields "
                 f"{sorted(extra)}, which the warp batch shares between worlds"
             )
         self._checked.add(morph)

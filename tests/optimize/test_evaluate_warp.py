@@ -98,3 +98,15 @@ def test_search_on_warp_asks_for_a_batch_of_designs(tmp_path) -> None:
         again = evaluate(None, design, "reach", config=dataclasses.replace(
             cfg.eval, mode="expert", episodes=2, seed=cfg.eval.seed))  # fmt: skip
         assert t.value == again.success_rate
+
+
+def test_camera_designs_score_on_warp_as_on_c() -> None:
+    """A design that moves the camera (and the human one beside it in the same batch) scores on
+    warp with the C backend's successes and steps; its result holds the ten design variables."""
+    moved = Morphology(camera_height=0.1, camera_pitch=0.3)
+    config = EvalConfig(episodes=2, seed=SEED, mode="expert", image_size=16, backend="warp")
+    both = evaluate_designs(None, [None, moved], "reach", config, device="cpu")
+    c = evaluate(None, moved, "reach", 2, SEED, mode="expert", image_size=16)
+    assert both[1].morph == tuple(moved.design_array()) == c.morph
+    assert len(both[0].morph) == 7
+    assert (both[1].successes, both[1].steps) == (c.successes, c.steps)
