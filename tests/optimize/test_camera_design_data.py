@@ -82,8 +82,8 @@ def test_collect_train_and_act_across_camera_mounts(tmp_path) -> None:
 def test_a_moved_camera_needs_the_setting() -> None:
     with pytest.raises(EnvConfigError, match="add --camera-design"):
         CollectConfig(task="reach", morph='{"camera_pitch": 0.2}')
-    with pytest.raises(EnvConfigError, match="camera_design on backend 'warp'"):
-        CollectConfig(task="reach", backend="warp", camera_design=True)
+    warp = CollectConfig(task="reach", backend="warp", camera_design=True)  # since 2026-12-21
+    assert warp.dataset_key()["camera_design"] is True
     moved = CollectConfig(task="reach", morph='{"camera_pitch": 0.2}', camera_design=True)
     assert moved.dataset_key()["camera_design"] is True
     assert "camera_design" not in CollectConfig(task="reach").dataset_key()
