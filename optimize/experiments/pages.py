@@ -159,7 +159,11 @@ def fmt_design(design: Morphology) -> str:
 def fmt_camera(design: Morphology) -> str:
     """The camera mount's deltas from today's (forward and up in cm, pitch in degrees, positive
     tilts down), the non-zero ones only (``today's`` when none)."""
-    units = {"camera_forward": (100, "cm"), "camera_height": (100, "cm"), "camera_pitch": (None, "°")}
+    units = {
+        "camera_forward": (100, "cm"),
+        "camera_height": (100, "cm"),
+        "camera_pitch": (None, "°"),
+    }
     parts = []
     for name, (scale, unit) in units.items():
         value = getattr(design, name)

@@ -57,7 +57,7 @@ def test_a_moved_camera_has_a_key_and_a_line_of_its_own():
 
 def test_a_camera_search_needs_a_policy_that_learned_the_mount():
     with pytest.raises(
-        RunError, match="search.design=camera moves the camera.*--collect.camera-design"
+        RunError, match=r"search\.design=camera moves the camera.*--collect\.camera-design"
     ):
         PRESETS["tiny"].updated(search={"design": "camera"})
     ok = PRESETS["tiny"].updated(collect={"camera_design": True}, search={"design": "both"})
@@ -111,6 +111,6 @@ def test_experiment_e_writes_its_results(tmp_path):
     assert again["rows"] == result["rows"] and set(again["walls_s"]) == set(walls)
 
     fixed = tmp_path / "runs" / "tiny" / "e_camera" / "fixed" / "policy"
-    with pytest.raises(SearchError, match="trained on today's mount alone.*--design links"):
+    with pytest.raises(SearchError, match=r"trained on today's mount alone.*--design links"):
         check_policy_design(fixed, "camera")
     check_policy_design(fixed.parent.parent / "mounts" / "policy", "both")
