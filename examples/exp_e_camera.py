@@ -77,13 +77,17 @@ class Walls:
 
 def train_arm(scale: X.Scale, arm: str, cfg: RunConfig, walls: Walls) -> list[Path]:
     """The arm's demonstrations, perturbed frames and one policy a training seed (resumed); their
-    wall times as ``run.json`` and each policy's ``metrics.jsonl`` record them."""
+    wall times as the collection's ``summary.json``, the perturbation's ``perturb.json`` and each
+    policy's ``metrics.jsonl`` record them (the last run of each, where it was resumed)."""
     from optimize.app.pipeline import run
 
-    log = run(cfg, stages=("collect", "train"))
-    for stage, entry in log.items():
-        if stage.startswith(("collect", "perturb")) and isinstance(entry, dict):
-            walls.set(f"{arm}/{stage}", entry["wall_s"])
+    run(cfg, stages=("collect", "train"))
+    for task in cfg.tasks:
+        summary = json.loads((cfg.data_folder(task) / "summary.json").read_text())
+        walls.set(f"{arm}/collect/{task}", summary["wall_s"])
+    for task in cfg.perturbed_tasks():
+        summary = json.loads((cfg.perturbed_folder(task) / "perturb.json").read_text())
+        walls.set(f"{arm}/perturb/{task}", summary["wall_s"])
     policies = X.seed_policies(scale, cfg)
     for policy in policies:
         records = (policy / "metrics.jsonl").read_text().splitlines()
