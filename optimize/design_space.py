@@ -78,7 +78,7 @@ def camera_table(top: list[Any], design: str = "links") -> list[str]:
 
 def check_policy_design(policy: Any, design: str) -> None:
     """Refuses a search over the camera mount (``design`` camera or both) with a ``policy`` (a
-    PRISM run folder or checkpoint) trained on today's mount alone: its morph observation holds
+    PRISM run folder or checkpoint, or an ensemble's folder) trained on today's mount alone: its morph observation holds
     the seven links, so every trial would fail on the env's ten. Checked before the study opens.
 
     Raises:
@@ -86,9 +86,9 @@ def check_policy_design(policy: Any, design: str) -> None:
     """
     if design == "links" or policy is None:
         return
-    from prism import load_policy
+    from prism import load_acting
 
-    width = len(load_policy(policy).stats.morph_mean)
+    width = len(load_acting(policy).stats.morph_mean)
     if width <= len(LINKS):
         raise SearchError(
             f"--design {design} moves the camera, but the policy {str(policy)!r} was trained on "
