@@ -144,8 +144,8 @@ def figure(scale: X.Scale, rows: list[dict[str, Any]], designs: dict[str, Morpho
 
     images = views(designs)
     n = len(rows)
-    fig = Figure(figsize=(2.2 * n, 6.4))
-    grid = fig.add_gridspec(2, n, height_ratios=(1.3, 1.0))
+    fig = Figure(figsize=(2.2 * n, 7.2))
+    grid = fig.add_gridspec(2, n, height_ratios=(1.3, 1.0), hspace=0.45)
     ax = fig.add_subplot(grid[0, :])
     series = {label: f"{arm} success" for arm, label in ARM_LABELS.items()}
     X.grouped_bars(
@@ -163,7 +163,7 @@ def figure(scale: X.Scale, rows: list[dict[str, Any]], designs: dict[str, Morpho
     for i, row in enumerate(rows):
         sub = fig.add_subplot(grid[1, i])
         sub.imshow(np.asarray(images[row["design"]][1]))
-        sub.set_title(f"{row['design']}\n{row['camera']}", fontsize=7)
+        sub.set_title(row["design"] + "\n" + row["camera"].replace(", ", "\n"), fontsize=7)
         sub.axis("off")
     return X.save_figure(NAME, scale, fig)
 
@@ -261,8 +261,10 @@ def findings(
         + versus(("mounts: both", "mounts"), ("mounts: links", "mounts")),
         "- The camera alone against the human design: "
         + versus(("mounts: camera", "mounts"), ("human", "mounts")),
-        "- What training across mounts costs on today's: "
-        + versus(("human", "mounts"), ("human", "fixed")),
+        "- What training across mounts costs on today's mount: "
+        + versus(("human", "mounts"), ("human", "fixed"))
+        + " On the mounts policy's links: "
+        + versus(("mounts: links", "mounts"), ("mounts: links", "fixed")),
         "- The fixed policy's own links against the mounts policy's: "
         + versus(("fixed: links", "fixed"), ("mounts: links", "fixed")),
         *(X.history_line(f"{name} search", h) for name, h in histories.items()),
