@@ -69,7 +69,7 @@ class Walls:
         self.set(stage, self.walls.get(stage, 0.0) + seconds)
 
     def set(self, stage: str, seconds: float) -> None:
-        """The stage's wall, as another record (``run.json``, ``metrics.jsonl``) has it."""
+        """The stage's wall, as another record (``summary.json``, ``metrics.jsonl``) has it."""
         self.walls[stage] = round(seconds, 1)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.path.write_text(json.dumps(self.walls, indent=1))

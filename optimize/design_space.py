@@ -78,8 +78,9 @@ def camera_table(top: list[Any], design: str = "links") -> list[str]:
 
 def check_policy_design(policy: Any, design: str) -> None:
     """Refuses a search over the camera mount (``design`` camera or both) with a ``policy`` (a
-    PRISM run folder or checkpoint, or an ensemble's folder) trained on today's mount alone: its morph observation holds
-    the seven links, so every trial would fail on the env's ten. Checked before the study opens.
+    PRISM run folder or checkpoint, or an ensemble's folder) trained on today's mount alone: its
+    morph observation holds the seven links, so every trial would fail on the env's ten. Checked
+    before the study opens.
 
     Raises:
         SearchError: the policy's morph observation is seven wide and ``design`` moves the camera.
