@@ -40,6 +40,7 @@ SPACES = ("links", "camera", "both")  # the mounts policy's searches (optimize.d
 #: Training steps of E's policies where they differ from the scale's preset: 20 000 at ``small``
 #: (two thirds of the base run's 30 000), so that two arms × two seeds train in under an hour here.
 STEPS = {"small": 20_000}
+WORKER_S = "(worker-s)"  # a stage's seconds summed over its workers, not its wall
 ARM_LABELS = {"mounts": "π_R across mounts", "fixed": "π_R on today's mount"}
 
 
@@ -77,8 +78,9 @@ class Walls:
 
 def train_arm(scale: X.Scale, arm: str, cfg: RunConfig, walls: Walls) -> list[Path]:
     """The arm's demonstrations, perturbed frames and one policy a training seed (resumed); their
-    wall times as the collection's ``summary.json``, the perturbation's ``perturb.json`` and each
-    policy's ``metrics.jsonl`` record them (the last run of each, where it was resumed)."""
+    wall times as the collection's ``summary.json`` and each policy's ``metrics.jsonl`` record them
+    (the last run of each, where it was resumed), and the perturbation's worker-seconds, which is
+    what its ``perturb.json`` records (the sum over its shards: about ``workers`` × its wall)."""
     from optimize.app.pipeline import run
 
     run(cfg, stages=("collect", "train"))
@@ -87,7 +89,7 @@ def train_arm(scale: X.Scale, arm: str, cfg: RunConfig, walls: Walls) -> list[Pa
         walls.set(f"{arm}/collect/{task}", summary["wall_s"])
     for task in cfg.perturbed_tasks():
         summary = json.loads((cfg.perturbed_folder(task) / "perturb.json").read_text())
-        walls.set(f"{arm}/perturb/{task}", summary["wall_s"])
+        walls.set(f"{arm}/perturb/{task} {WORKER_S}", summary["wall_s"])
     policies = X.seed_policies(scale, cfg)
     for policy in policies:
         records = (policy / "metrics.jsonl").read_text().splitlines()
@@ -251,7 +253,8 @@ def findings(
             + ("intervals apart." if X.separated(x, y) else "intervals overlap, within the noise.")
         )
 
-    hours = sum(walls.values()) / 3600
+    hours = sum(v for k, v in walls.items() if not k.endswith(WORKER_S)) / 3600
+    perturbed = sum(v for k, v in walls.items() if k.endswith(WORKER_S)) / 60
     return [
         f"Pooled over {scale.train_seeds} training seed(s), {scale.eval_episodes} held-out "
         f"episodes each (seeds from {scale.eval_seed}). 'mounts': {ARM_LABELS['mounts']}, "
@@ -268,7 +271,8 @@ def findings(
         "- The fixed policy's own links against the mounts policy's: "
         + versus(("fixed: links", "fixed"), ("mounts: links", "fixed")),
         *(X.history_line(f"{name} search", h) for name, h in histories.items()),
-        f"Cost: {hours:.1f} h on this machine's 2 CPU cores, stage by stage in the json's walls_s.",
+        f"Cost: {hours:.1f} h on this machine's 2 CPU cores, and the perturbed frames "
+        f"{perturbed:.0f} worker-minutes; stage by stage in the json's walls_s.",
     ]
 
 

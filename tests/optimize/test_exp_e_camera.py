@@ -101,7 +101,8 @@ def test_experiment_e_writes_its_results(tmp_path):
     for png in ("e_camera.png", "e_camera_searches.png"):
         assert (tmp_path / "out" / png).stat().st_size > 10_000
     walls = result["walls_s"]
-    stages = {"mounts/collect/reach", "fixed/perturb/reach", "mounts/policy", "mounts/search_both"}
+    stages = {"mounts/collect/reach", "mounts/policy", "mounts/search_both"}
+    stages |= {"fixed/perturb/reach (worker-s)"}
     assert stages <= set(walls) and all(walls[s] > 0 for s in stages)
 
     rerun = subprocess.run(command, env=env, capture_output=True, text=True, timeout=900)
