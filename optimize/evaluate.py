@@ -390,8 +390,7 @@ def evaluate(
         return evaluate_designs(policy, [morph], task, cfg, cfg.device)[0]
     n, workers, mode = cfg.episodes_for(task), cfg.workers, cfg.mode
     m = Morphology.human() if morph is None else Morphology.from_any(morph)
-    # The seven links, or with a moved camera (beyond the paper) the links and the mount.
-    design = tuple(m.to_array() if m.default_camera else m.design_array())
+    design = result_design(m)
     seeds = list(range(cfg.seed, cfg.seed + n))
     args = (_policy_argument(policy, cfg), mode, design, task)
     calls = [
@@ -422,6 +421,12 @@ def evaluate(
         final=tuple(r[3] for r in rows),
         smallest=tuple(r[4] for r in rows),
     )
+
+
+def result_design(morph: Morphology) -> tuple[float, ...]:
+    """An ``EvalResult``'s ``morph``: the seven link deltas, or with a moved camera (beyond the
+    paper) the links and the mount (``design_array``)."""
+    return tuple(morph.to_array() if morph.default_camera else morph.design_array())
 
 
 def _policy_argument(policy: Any, cfg: EvalConfig) -> Any:

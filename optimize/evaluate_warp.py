@@ -25,6 +25,7 @@ from optimize.evaluate import (
     EvaluationError,
     _policy_argument,
     image_size_for,
+    result_design,
 )
 
 
@@ -117,8 +118,7 @@ def evaluate_designs(
         results.append(
             EvalResult(
                 task=task,
-                # The seven links, or with a moved camera the links and the mount, as evaluate's.
-                morph=tuple(design.to_array() if design.default_camera else design.design_array()),
+                morph=result_design(design),
                 mode=config.mode,
                 seeds=tuple(config.seed + worlds[w][1] for w in rows),
                 successes=tuple(bool(success[w]) for w in rows),
